@@ -1,0 +1,29 @@
+# The drop rig of the paper: two V4L2 cameras on the rack, hobby servos driven by radio through
+# the transmitter bridge (PPM into the trainer port), drop-start and holder-release on GPIO.
+extends: parts/robot.yaml
+name: jamic-radio
+calibration: calib/rack-stereo.yaml
+
+cameras:
+  - {name: left, type: v4l2, device: /dev/v4l/by-path/platform-xhci-hcd.0-usb-0:1:1.0-video-index0, width: 640, height: 480, fps: 60, pixel_format: MJPG}
+  - {name: right, type: v4l2, device: /dev/v4l/by-path/platform-xhci-hcd.0-usb-0:2:1.0-video-index0, width: 640, height: 480, fps: 60, pixel_format: MJPG}
+
+actuator:
+  type: radio-bridge
+  port: /dev/serial/by-id/usb-jamicbot_bridge-if00
+  baud: 115200
+  heartbeat: 0.1
+  failsafe_timeout: 0.25
+  joints:
+    # 1000 us per 90 degrees, centred; the elbow servo is mounted mirrored
+    - {joint: yaw, channel: 1, centre_us: 1500, us_per_rad: 636.62}
+    - {joint: shoulder, channel: 2, centre_us: 1500, us_per_rad: 636.62}
+    - {joint: elbow, channel: 3, centre_us: 1500, us_per_rad: 636.62, direction: -1, zero_offset: 1.2}
+
+triggers:
+  drop_start: {type: gpio, chip: /dev/gpiochip0, line: 17, edge: falling, bias: pull-up, debounce: 0.005}
+  holder_release: {type: gpio, chip: /dev/gpiochip0, line: 27, edge: falling, bias: pull-up, debounce: 0.005}
+holder: {type: bridge, mode: pulse, pulse: 0.1}
+
+telemetry: {dir: /var/log/jamicbot, image_every: 1, jpeg_quality: 80}
+realtime: {sched_fifo_priority: 50, cpu_affinity: [1], mlockall: true, freeze_gc: true}

@@ -1,0 +1,75 @@
+"""The `jamicbot` command line.
+
+Exit codes: 0 ok; 1 a run or device failure; 2 bad usage or a bad input file. Errors are one
+line; ``--debug`` shows tracebacks and debug logging.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+import traceback
+
+from .. import __version__
+from ..devices.errors import DeviceError
+from ..errors import UsageError
+
+# command modules, each with register(subparsers) and run(args) -> int
+COMMANDS = ["check", "discover"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (usage on --help only) and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="jamicbot", description="Control stack of a free-flying space-robot drop experiment.")
+    p.add_argument("--version", action="version", version=f"jamicbot {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    p.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"{__name__}.{name}").register(sub)
+    return p
+
+
+def _setup_logging(debug: bool, quiet: bool) -> None:
+    level = logging.DEBUG if debug else logging.WARNING if quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname).1s %(name)s: %(message)s", stream=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:
+        return int(e.code or 0)
+    _setup_logging(args.debug, args.quiet)
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as e:
+        if debug:
+            traceback.print_exc()
+        print(f"jamicbot: error: {e}", file=sys.stderr)
+        return 2
+    except DeviceError as e:
+        if debug:
+            traceback.print_exc()
+        print(f"jamicbot: device error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("jamicbot: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # the last line of defence: one line, the details with --debug
+        if debug:
+            traceback.print_exc()
+        print(f"jamicbot: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return 1

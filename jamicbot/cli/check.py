@@ -1,0 +1,63 @@
+"""`jamicbot check --rig RIG`: validate the rig file, then open every device and report."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from ..devices import BuildContext, Camera, DeviceError
+from ..devices.registry import build, device_configs, uses_twin
+from ..rig import load_rig
+from .table import table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("check", help="validate a rig file and open every device",
+                       description="Validate the rig file, then open each device, read a frame from each "
+                                   "camera, and print a table. Exit 0 all ok, 1 a device failed, 2 bad rig file.")
+    p.add_argument("--rig", required=True, help="rig file (YAML)")
+    p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a camera frame (default 2)")
+    p.set_defaults(func=run)
+
+
+def _probe(role: str, kind: str, cfg, name: str, ctx: BuildContext, timeout: float) -> tuple[str, str]:
+    try:
+        dev = build(kind, cfg, ctx, name)
+    except DeviceError as e:
+        return "FAILED", str(e)
+    try:
+        dev.open()
+        if isinstance(dev, Camera):
+            dev.enable()
+            f = dev.read(timeout)
+            h, w = f.image.shape[:2]
+            if (w, h) != (dev.width, dev.height):
+                raise DeviceError(f"frame is {w}x{h}, expected {dev.width}x{dev.height}", role)
+        return "ok", dev.describe()
+    except DeviceError as e:
+        return "FAILED", str(e)
+    finally:
+        try:
+            dev.close()
+        except DeviceError:
+            pass
+
+
+def run(args: argparse.Namespace) -> int:
+    rig = load_rig(args.rig)
+    print(f"{args.rig}: rig {rig.name!r} is valid ({len(rig.cameras)} cameras, {len(rig.arm.joints)} joints, "
+          f"{len(rig.base.marks)} base marks, actuator {rig.actuator.type})")
+    ctx = BuildContext(rig)
+    if uses_twin(rig):
+        from ..sim import Twin
+
+        ctx.twin = Twin(rig, ctx.clock)
+    rows, failed = [], 0
+    t0 = time.monotonic()
+    for role, kind, cfg, name in device_configs(rig):
+        status, detail = _probe(role, kind, cfg, name, ctx, args.timeout)
+        failed += status != "ok"
+        rows.append((role, cfg.type, status, detail))
+    print(table(["device", "type", "status", "detail"], rows))
+    print(f"{len(rows) - failed} ok, {failed} failed ({time.monotonic() - t0:.1f} s)")
+    return 1 if failed else 0

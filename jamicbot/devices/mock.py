@@ -1,0 +1,301 @@
+"""In-process mock backends for every device kind: scriptable, with fault injection.
+
+Faults (``inject(name)``, cleared by ``clear_faults()``):
+
+- ``disconnect``: every call raises DeviceNotFound, as an unplugged USB device does;
+- ``timeout``: calls raise DeviceTimeout;
+- ``corrupt``: calls raise ProtocolError, as a garbled reply does;
+- ``stall``: the device stops moving (an actuator's feedback freezes; a camera delivers no new
+  frames; a trigger never fires) without raising.
+
+A fault can be scheduled: ``inject("stall", at=2.0)`` takes effect at clock time 2.0 s, and
+``duration`` ends it again.
+"""
+
+from __future__ import annotations
+
+import glob as globmod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..clock import Clock
+from .base import HolderOutput, JointActuator, TriggerEvent, TriggerInput
+from .errors import DeviceError, DeviceNotFound, DeviceTimeout, ProtocolError
+from .jointmap import JointMap
+from .paced import PacedCamera
+
+FAULTS = ("disconnect", "timeout", "corrupt", "stall")
+
+
+@dataclass
+class _Fault:
+    name: str
+    start: float
+    end: float
+
+
+class FaultInjector:
+    """Mixin: scheduled faults, checked by ``_check_faults`` at the top of each device call."""
+
+    clock: Clock
+    name: str
+
+    def _faults(self) -> list[_Fault]:
+        if not hasattr(self, "_fault_list"):
+            self._fault_list: list[_Fault] = []
+        return self._fault_list
+
+    def inject(self, fault: str, at: float | None = None, duration: float | None = None) -> None:
+        if fault not in FAULTS:
+            raise ValueError(f"unknown fault {fault!r}; faults are {FAULTS}")
+        start = self.clock.now() if at is None else at
+        self._faults().append(_Fault(fault, start, float("inf") if duration is None else start + duration))
+
+    def clear_faults(self) -> None:
+        self._faults().clear()
+
+    def active_fault(self) -> str | None:
+        now = self.clock.now()
+        for f in self._faults():
+            if f.start <= now < f.end:
+                return f.name
+        return None
+
+    def _check_faults(self) -> bool:
+        """Raise for disconnect/timeout/corrupt; return True when stalled."""
+        f = self.active_fault()
+        if f == "disconnect":
+            raise DeviceNotFound("device disconnected (injected)", self.name)
+        if f == "timeout":
+            raise DeviceTimeout("no reply (injected)", self.name)
+        if f == "corrupt":
+            raise ProtocolError("corrupt reply (injected)", self.name)
+        return f == "stall"
+
+
+# ------------------------------------------------------------------------------------ camera
+
+
+class MockCamera(FaultInjector, PacedCamera):
+    """Frames at ``fps`` on the clock (see ``PacedCamera``).
+
+    The frame source is, in order of preference: ``source(t) -> image`` set by the caller,
+    images from a glob (played in order, then repeated), or a flat grey frame.
+    """
+
+    backend = "mock"
+
+    def __init__(
+        self,
+        name: str,
+        width: int = 640,
+        height: int = 480,
+        fps: float = 60.0,
+        clock: Clock | None = None,
+        images: Sequence[np.ndarray] = (),
+        level: int = 40,
+        source: Callable[[float], np.ndarray] | None = None,
+    ) -> None:
+        super().__init__(name, width, height, fps, clock)
+        self.images = list(images)
+        self.level = level
+        self.source = source
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "MockCamera":
+        images = []
+        if cfg.glob:
+            base = Path(ctx.rig.source).parent if getattr(ctx.rig, "source", None) else Path(".")
+            files = sorted(globmod.glob(str(base / cfg.glob)))
+            if not files:
+                raise DeviceNotFound(f"no images match {cfg.glob!r}", name)
+            images = [cv2.imread(f, cv2.IMREAD_GRAYSCALE) for f in files]
+        return cls(name, cfg.width, cfg.height, cfg.fps, ctx.clock, images=images, level=cfg.level)
+
+    def _stalled(self) -> bool:
+        return self._check_faults()
+
+    def _frame(self, k: int, t: float, skipped: int) -> np.ndarray:
+        if self.source is not None:
+            return self.source(t)
+        if self.images:
+            return self.images[k % len(self.images)]
+        return np.full((self.height, self.width), self.level, np.uint8)
+
+    def describe(self) -> str:
+        src = "source()" if self.source else f"{len(self.images)} images" if self.images else f"grey {self.level}"
+        return f"mock {self.width}x{self.height} @ {self.fps:g} Hz, {src}"
+
+
+# ---------------------------------------------------------------------------------- actuator
+
+
+class MockActuator(FaultInjector, JointActuator):
+    """Records every command and follows it with a first-order response of ``time_constant`` s.
+
+    ``commands`` holds ``(t, q)`` pairs. ``set_position(q)`` injects the joint state.
+    """
+
+    backend = "mock"
+
+    def __init__(
+        self,
+        name: str,
+        joint_names: Sequence[str],
+        limits: np.ndarray,
+        clock: Clock | None = None,
+        time_constant: float = 0.05,
+        feedback: bool = True,
+        initial: Sequence[float] | None = None,
+    ) -> None:
+        super().__init__(name, joint_names, limits, clock)
+        self.time_constant = time_constant
+        self.feedback = feedback
+        n = len(self.joint_names)
+        self._q = np.zeros(n) if initial is None else np.asarray(initial, float).copy()
+        self._goal = self._q.copy()
+        self._t = None
+        self.torque_on = False
+        self.commands: list[tuple[float, np.ndarray]] = []
+
+    @property
+    def has_feedback(self) -> bool:  # type: ignore[override]
+        return self.feedback
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "MockActuator":
+        jm = JointMap.from_rig(cfg, ctx.rig.arm)
+        return cls(name, jm.names, jm.limits, ctx.clock, cfg.time_constant, cfg.feedback, initial=ctx.rig.arm.stow)
+
+    def _advance(self) -> None:
+        now = self.clock.now()
+        if self._t is not None and self.torque_on:
+            a = 1.0 - np.exp(-(now - self._t) / self.time_constant)
+            self._q = self._q + a * (self._goal - self._q)
+        self._t = now
+
+    def set_position(self, q: Sequence[float]) -> None:
+        """Inject the present joint state (rad)."""
+        self._q = np.asarray(q, float).copy()
+        self._t = self.clock.now()
+
+    def _enable(self) -> None:
+        self._check_faults()
+        self._advance()
+        self._goal = self._q.copy()
+        self.torque_on = True
+
+    def _disable(self) -> None:
+        self._advance()
+        self.torque_on = False
+
+    def _write(self, q: np.ndarray) -> None:
+        stalled = self._check_faults()
+        self._advance()
+        self.commands.append((self.clock.now(), q.copy()))
+        if not stalled:
+            self._goal = q.copy()
+        else:
+            self._goal = self._q.copy()
+
+    def read(self) -> np.ndarray | None:
+        if not self.feedback:
+            return None
+        stalled = self._check_faults()
+        if stalled:
+            self._t = self.clock.now()
+        else:
+            self._advance()
+        return self._q.copy()
+
+    def set_torque(self, on: bool) -> None:
+        self._check_faults()
+        self._advance()
+        self.torque_on = on
+
+    def describe(self) -> str:
+        return f"mock {len(self.joint_names)} joints, tau {self.time_constant * 1e3:.0f} ms"
+
+
+# ----------------------------------------------------------------------------------- trigger
+
+
+class MockTrigger(FaultInjector, TriggerInput):
+    """Fires ``at`` s after enable (if set) and on each ``fire()``; bounces can be scripted."""
+
+    backend = "mock"
+
+    def __init__(self, name: str, clock: Clock | None = None, at: float | None = None) -> None:
+        super().__init__(name, clock)
+        self.at = at
+        self._pending: list[float] = []
+        self._t_enable = 0.0
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "MockTrigger":
+        return cls(name, ctx.clock, cfg.at)
+
+    def _arm(self) -> None:
+        self._t_enable = self.clock.now()
+        self._pending = [] if self.at is None else [self._t_enable + self.at]
+
+    def fire(self, t: float | None = None, bounces: int = 0, bounce_interval: float = 0.001) -> None:
+        """Schedule an edge at ``t`` (default now), followed by ``bounces`` repeated edges."""
+        t0 = self.clock.now() if t is None else t
+        self._pending += [t0 + i * bounce_interval for i in range(bounces + 1)]
+
+    def _poll(self) -> list[TriggerEvent]:
+        if self._check_faults():
+            return []
+        now = self.clock.now()
+        due = sorted(t for t in self._pending if t <= now)
+        self._pending = [t for t in self._pending if t > now]
+        return [TriggerEvent(self.name, t, now - t, "mock edge") for t in due]
+
+    def _wait(self, timeout: float) -> None:
+        nxt = min(self._pending, default=None)
+        now = self.clock.now()
+        self.clock.sleep_until(now + timeout if nxt is None else min(nxt, now + timeout))
+
+    def describe(self) -> str:
+        return "mock, " + ("by hand" if self.at is None else f"fires {self.at:g} s after enable")
+
+
+# ------------------------------------------------------------------------------------ holder
+
+
+class MockHolder(FaultInjector, HolderOutput):
+    """Records when release was commanded."""
+
+    backend = "mock"
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "MockHolder":
+        return cls(name, ctx.clock)
+
+    def _release(self) -> None:
+        if self._check_faults():
+            raise DeviceError("holder output stuck (injected stall)", self.name)
+
+    def describe(self) -> str:
+        return "mock holder"
+
+
+class NoHolder(HolderOutput):
+    """No holder output (the capsule releases the robot itself): release only records the time."""
+
+    backend = "none"
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "NoHolder":
+        return cls(name, ctx.clock)
+
+    def _release(self) -> None:
+        """Nothing to drive."""
+
+    def describe(self) -> str:
+        return "none (released by the capsule)"

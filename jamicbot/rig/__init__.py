@@ -1,0 +1,11 @@
+"""The rig file: schema, loading and validation.
+
+    from jamicbot.rig import load_rig, RigError
+    rig = load_rig("config/mock.yaml")    # raises RigError with a one-line message
+"""
+
+from .loader import RigError, load_rig, read_yaml
+from .schema import POSE_METHODS, Rig
+from .types import rpy_matrix
+
+__all__ = ["POSE_METHODS", "Rig", "RigError", "load_rig", "read_yaml", "rpy_matrix"]

@@ -1,0 +1,140 @@
+"""Checks across sections of a rig that one field's schema cannot see.
+
+Each check returns ``(field_path, message)`` for the first problem, or None.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import yaml
+
+from .devices import BUS_ACTUATORS, RADIO_ACTUATORS, QuadCameraCfg
+from .schema import Rig
+
+Problem = tuple[str, str]
+
+
+def _duplicates(prefix: str, names: Iterable[str], what: str) -> Iterator[Problem]:
+    first: dict[str, int] = {}
+    for i, n in enumerate(names):
+        if n in first:
+            yield f"{prefix}[{i}]", f"duplicate {what} {n!r} (also {prefix}[{first[n]}]); names must be unique"
+        first.setdefault(n, i)
+
+
+def _names(rig: Rig) -> Iterator[Problem]:
+    yield from _duplicates("cameras", rig.camera_names, "camera name")
+    yield from _duplicates("base.marks", [m.name for m in rig.base.marks], "mark name")
+    yield from _duplicates("target.marks", [m.name for m in rig.target.marks], "mark name")
+    yield from _duplicates("arm.joints", rig.joint_names, "joint name")
+    base_marks = {m.name for m in rig.base.marks}
+    for i, m in enumerate(rig.target.marks):
+        if m.name in base_marks:
+            yield f"target.marks[{i}].name", f"{m.name!r} is also a base mark; rename one"
+
+
+def _mark_cameras(rig: Rig) -> Iterator[Problem]:
+    cams = set(rig.camera_names)
+    for section, marks in (("base.marks", rig.base.marks), ("target.marks", rig.target.marks)):
+        for i, m in enumerate(marks):
+            for c in m.cameras:
+                if c not in cams:
+                    yield f"{section}[{i}].cameras", f"no camera named {c!r}; cameras are {sorted(cams)}"
+
+
+def _arm(rig: Rig) -> Iterator[Problem]:
+    joints = rig.arm.joints
+    if len(rig.arm.stow) != len(joints):
+        yield "arm.stow", f"has {len(rig.arm.stow)} angles for {len(joints)} joints"
+        return
+    for i, (q, j) in enumerate(zip(rig.arm.stow, joints)):
+        lo, hi = j.limits
+        if not lo <= q <= hi:
+            yield f"arm.stow[{i}]", f"{q:g} rad is outside joint {j.name!r} limits [{lo:g}, {hi:g}]"
+
+
+def _actuator(rig: Rig) -> Iterator[Problem]:
+    act = rig.actuator
+    arm = {j.name: j for j in rig.arm.joints}
+    seen: dict[str, int] = {}
+    for i, aj in enumerate(act.joints):
+        p = f"actuator.joints[{i}]"
+        if aj.joint not in arm:
+            yield f"{p}.joint", f"no arm joint named {aj.joint!r}; arm joints are {list(arm)}"
+            continue
+        if aj.joint in seen:
+            yield f"{p}.joint", f"joint {aj.joint!r} is mapped twice (also actuator.joints[{seen[aj.joint]}])"
+        seen[aj.joint] = i
+        if aj.limits is not None:
+            lo, hi = aj.limits
+            alo, ahi = arm[aj.joint].limits
+            if lo < alo - 1e-12 or hi > ahi + 1e-12:
+                yield f"{p}.limits", f"[{lo:g}, {hi:g}] reaches outside the arm's limits [{alo:g}, {ahi:g}]"
+        if act.type in BUS_ACTUATORS and aj.id is None:
+            yield f"{p}.id", f"a {act.type} joint needs the servo id"
+        if act.type in RADIO_ACTUATORS and aj.channel is None:
+            yield f"{p}.channel", f"a {act.type} joint needs the radio channel"
+    missing = [n for n in arm if n not in seen]
+    if missing:
+        yield "actuator.joints", f"arm joints {missing} have no actuator mapping; add them"
+    if act.type in BUS_ACTUATORS:
+        yield from _duplicates("actuator.joints", [str(j.id) for j in act.joints], "servo id")
+        for i, aj in enumerate(act.joints):
+            if aj.id == 0xFE:
+                yield f"actuator.joints[{i}].id", "254 is the broadcast id; give each servo its own id"
+    if act.type in RADIO_ACTUATORS:
+        yield from _duplicates("actuator.joints", [str(j.channel) for j in act.joints], "radio channel")
+
+
+def _holder_and_triggers(rig: Rig) -> Iterator[Problem]:
+    act = rig.actuator
+    h = rig.holder
+    if h.type == "servo-channel":
+        if h.channel is not None:
+            if act.type not in RADIO_ACTUATORS:
+                yield "holder.channel", f"a radio channel needs a radio actuator, not {act.type!r}; use id for a bus servo"
+            elif h.channel in {j.channel for j in act.joints}:
+                yield "holder.channel", f"channel {h.channel} already drives an arm joint"
+        if h.id is not None:
+            if act.type not in BUS_ACTUATORS:
+                yield "holder.id", f"a servo id needs a bus actuator, not {act.type!r}; use channel for radio"
+            elif h.id in {j.id for j in act.joints}:
+                yield "holder.id", f"servo {h.id} already drives an arm joint"
+    bridged = [("holder", h)] + [(f"triggers.{k}", getattr(rig.triggers, k)) for k in ("drop_start", "holder_release")]
+    for field, cfg in bridged:
+        if cfg is not None and cfg.type == "bridge" and cfg.port is None and act.type != "radio-bridge":
+            yield f"{field}.port", "a bridge device needs a port when the actuator is not radio-bridge"
+
+
+def _calibration(rig: Rig) -> Iterator[Problem]:
+    path = Path(rig.calibration)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        yield "calibration", f"cannot read {path.name}: {str(e).splitlines()[0]}"
+        return
+    cams = data.get("cameras") if isinstance(data, dict) else None
+    if not isinstance(cams, dict):
+        yield "calibration", f"{path.name} has no 'cameras' mapping; write it with jamicbot calibrate"
+        return
+    for i, c in enumerate(rig.cameras):
+        if c.name not in cams:
+            yield f"cameras[{i}].name", f"camera {c.name!r} is not in {path.name} (it has {sorted(cams)})"
+            continue
+        size = cams[c.name].get("image_size") if isinstance(cams[c.name], dict) else None
+        want = (c.region[2], c.region[3]) if isinstance(c, QuadCameraCfg) else (c.width, c.height)
+        if size is not None and tuple(size) != want:
+            yield f"cameras[{i}]", f"image size {want[0]}x{want[1]} differs from the calibration's {size[0]}x{size[1]}"
+
+
+CHECKS = (_names, _mark_cameras, _arm, _actuator, _holder_and_triggers, _calibration)
+
+
+def cross_check(rig: Rig) -> Problem | None:
+    """The first cross-section problem of a rig, or None."""
+    for check in CHECKS:
+        for problem in check(rig):
+            return problem
+    return None

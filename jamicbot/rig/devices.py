@@ -1,0 +1,316 @@
+"""Rig-file sections for devices: cameras, the joint actuator, triggers and the holder output.
+
+Each device section has a ``type`` that picks the backend from the device registry; the other
+keys are that backend's settings. Serial ports are device paths (``/dev/ttyUSB0``), a pty path,
+or, where the backend uses pyserial directly, a pyserial URL (``loop://``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import Field, model_validator
+
+from .types import NonNegative, Positive, Real, RigPath, Strict, Limits
+
+
+# --------------------------------------------------------------------------- cameras
+
+
+class _Camera(Strict):
+    name: str = Field(min_length=1, description="camera name; the calibration file uses the same")
+    width: int = Field(640, gt=0, description="image width, px")
+    height: int = Field(480, gt=0, description="image height, px")
+    fps: Positive = Field(60.0, description="frame rate, Hz")
+
+
+class V4L2CameraCfg(_Camera):
+    """A camera on its own V4L2 device, read through OpenCV's CAP_V4L2 backend."""
+
+    type: Literal["v4l2"]
+    device: str | int = Field(description="device path (/dev/video0, /dev/v4l/by-id/...) or index")
+    pixel_format: Literal["MJPG", "YUYV", "GREY", "UYVY"] = "MJPG"
+    grey: bool = Field(True, description="convert frames to 8-bit grey for tracking")
+    exposure: Real | None = Field(None, description="manual exposure (driver units); None keeps auto")
+
+
+class QuadCameraCfg(_Camera):
+    """One camera's region of a hardware quad unit's single frame on one V4L2 device.
+
+    Cameras that name the same ``device`` share one capture; ``width``/``height``/``fps`` are the
+    device's full frame, ``region`` the camera's part of it.
+    """
+
+    type: Literal["quad"]
+    device: str | int
+    region: tuple[int, int, int, int] = Field(description="x, y, width, height of this camera in the frame, px")
+    pixel_format: Literal["MJPG", "YUYV", "GREY", "UYVY"] = "YUYV"
+    grey: bool = True
+
+    @model_validator(mode="after")
+    def _region_inside(self) -> "QuadCameraCfg":
+        x, y, w, h = self.region
+        if w <= 0 or h <= 0 or x < 0 or y < 0 or x + w > self.width or y + h > self.height:
+            raise ValueError(
+                f"region {list(self.region)} does not fit a {self.width}x{self.height} frame; "
+                "give x, y, width, height inside the device frame"
+            )
+        return self
+
+
+class VideoCameraCfg(_Camera):
+    """Frames from a video file (any format OpenCV reads); fps paces playback."""
+
+    type: Literal["video"]
+    path: RigPath
+    loop: bool = False
+    grey: bool = True
+
+
+class ImagesCameraCfg(_Camera):
+    """Frames from image files matching a glob (sorted by name), relative to the rig file."""
+
+    type: Literal["images"]
+    glob: str
+    loop: bool = False
+    grey: bool = True
+
+
+class SimCameraCfg(_Camera):
+    """A view rendered by the physics twin through this camera's calibrated model."""
+
+    type: Literal["sim"]
+
+
+class MockCameraCfg(_Camera):
+    """In-process camera: plays a glob of images, or synthetic frames of a flat grey level."""
+
+    type: Literal["mock"]
+    glob: str | None = Field(None, description="images to play in order (relative to the rig file)")
+    level: int = Field(40, ge=0, le=255, description="grey level of synthetic frames")
+
+
+CameraCfg = Annotated[
+    Union[V4L2CameraCfg, QuadCameraCfg, VideoCameraCfg, ImagesCameraCfg, SimCameraCfg, MockCameraCfg],
+    Field(discriminator="type"),
+]
+
+
+# --------------------------------------------------------------------------- actuator
+
+
+class ActuatorJointCfg(Strict):
+    """How one arm joint maps onto a servo ID or a radio channel.
+
+    Joint angle q (rad, arm convention) becomes the device angle ``direction * q + zero_offset``.
+    """
+
+    joint: str = Field(description="arm joint name")
+    id: int | None = Field(None, ge=0, le=252, description="servo ID on the bus")
+    channel: int | None = Field(None, ge=1, le=16, description="radio channel, 1-based")
+    zero_offset: Real = Field(0.0, description="device angle at q = 0, rad")
+    direction: Literal[1, -1] = 1
+    limits: Limits | None = Field(None, description="joint limits for this device, rad; default the arm's")
+    centre_us: Positive = Field(1500.0, description="radio: pulse width at device angle 0, us")
+    us_per_rad: Real = Field(636.62, description="radio: pulse width per radian (1000 us per 90 deg)")
+    pulse_limits: Limits = Field((1000.0, 2000.0), description="radio: allowed pulse widths, us")
+
+
+class _Actuator(Strict):
+    joints: list[ActuatorJointCfg] = Field(min_length=1)
+
+
+class MockActuatorCfg(_Actuator):
+    """In-process actuator: records commands, follows them with a first-order response."""
+
+    type: Literal["mock"]
+    time_constant: Positive = Field(0.05, description="first-order servo response, s")
+    feedback: bool = True
+
+
+class SimActuatorCfg(_Actuator):
+    """Commands go into the twin's servo models."""
+
+    type: Literal["sim"]
+
+
+class _SerialBus(_Actuator):
+    port: str = Field(description="serial device (/dev/ttyUSB0) or pty path")
+    baud: int = Field(1_000_000, gt=0)
+    retries: int = Field(2, ge=0, le=10, description="extra tries on a missing or corrupt status packet")
+    timeout: Positive = Field(0.02, description="status packet timeout, s")
+    profile_velocity: NonNegative = Field(0.0, description="rad/s; 0 = as fast as possible")
+    profile_acceleration: NonNegative = Field(0.0, description="rad/s^2; 0 = unlimited")
+    on_disable: Literal["hold", "torque_off"] = "hold"
+
+
+class DynamixelCfg(_SerialBus):
+    """DYNAMIXEL servos through dynamixel-sdk."""
+
+    type: Literal["dynamixel"]
+    protocol: Literal[1.0, 2.0] = 2.0
+    model: int | None = Field(None, description="expected model number of every servo (1030 = XL430-W250)")
+    operating_mode: Literal["position", "extended_position"] = "position"
+
+
+class FeetechCfg(_SerialBus):
+    """Feetech STS/SCS servos through feetech-servo-sdk (scservo_sdk)."""
+
+    type: Literal["feetech"]
+    series: Literal["sts", "scs"] = "sts"
+    model: int | None = Field(None, description="expected model number (777 = STS3215)")
+
+
+class RadioBridgeCfg(_Actuator):
+    """Hobby servos by radio: channels to the transmitter's trainer port via the bridge MCU."""
+
+    type: Literal["radio-bridge"]
+    port: str
+    baud: int = Field(115_200, gt=0)
+    heartbeat: Positive = Field(0.1, description="heartbeat period, s")
+    failsafe_timeout: Positive = Field(0.25, description="bridge failsafe after this long without a channel frame, s")
+    failsafe_us: list[Positive] | None = Field(None, description="failsafe pulse per channel, us; default centre")
+
+
+class RadioCrsfCfg(_Actuator):
+    """Hobby servos by radio: CRSF RC_CHANNELS_PACKED frames to an ExpressLRS/Crossfire TX module."""
+
+    type: Literal["radio-crsf"]
+    port: str
+    baud: int = Field(400_000, gt=0)
+    packet_rate: Positive = Field(150.0, description="frames per second sent to the module, Hz")
+
+
+ActuatorCfg = Annotated[
+    Union[MockActuatorCfg, SimActuatorCfg, DynamixelCfg, FeetechCfg, RadioBridgeCfg, RadioCrsfCfg],
+    Field(discriminator="type"),
+]
+
+
+# --------------------------------------------------------------------------- triggers
+
+
+class MockTriggerCfg(Strict):
+    """In-process trigger: fires ``at`` seconds after enable, or when fired by hand."""
+
+    type: Literal["mock"]
+    at: NonNegative | None = Field(None, description="fire this long after enable, s; None = only by hand")
+
+
+class SimTriggerCfg(Strict):
+    """Drop-start at the twin's scheduled time; holder-release when the twin's holder opens."""
+
+    type: Literal["sim"]
+
+
+class GpioTriggerCfg(Strict):
+    """A GPIO input line through libgpiod (kernel edge timestamps)."""
+
+    type: Literal["gpio"]
+    chip: str = "/dev/gpiochip0"
+    line: int | str = Field(description="line offset or name")
+    edge: Literal["rising", "falling"] = "rising"
+    bias: Literal["as-is", "disabled", "pull-up", "pull-down"] = "as-is"
+    active_low: bool = False
+    debounce: NonNegative = Field(0.005, description="debounce period, s")
+
+
+class SerialTriggerCfg(Strict):
+    """A serial input: a byte, a line matching a pattern, or a modem-status line going active."""
+
+    type: Literal["serial"]
+    port: str = Field(description="serial device or pyserial URL")
+    baud: int = Field(115_200, gt=0)
+    mode: Literal["byte", "line", "modem"] = "byte"
+    pattern: str | None = Field(None, description="byte mode: one character or 0xNN; line mode: a regular expression")
+    modem_line: Literal["CTS", "DSR", "CD", "RI"] | None = None
+
+    @model_validator(mode="after")
+    def _mode_fields(self) -> "SerialTriggerCfg":
+        if self.mode == "modem" and self.modem_line is None:
+            raise ValueError("mode modem needs modem_line (CTS, DSR, CD or RI)")
+        if self.mode in ("byte", "line") and not self.pattern:
+            raise ValueError(f"mode {self.mode} needs a pattern")
+        return self
+
+
+class BridgeTriggerCfg(Strict):
+    """A trigger input timestamped by the bridge MCU (the radio-bridge actuator's link)."""
+
+    type: Literal["bridge"]
+    port: str | None = Field(None, description="bridge port; default the radio-bridge actuator's")
+    input: int = Field(0, ge=0, le=7, description="bridge input number")
+
+
+TriggerCfg = Annotated[
+    Union[MockTriggerCfg, SimTriggerCfg, GpioTriggerCfg, SerialTriggerCfg, BridgeTriggerCfg],
+    Field(discriminator="type"),
+]
+
+
+class TriggersCfg(Strict):
+    drop_start: TriggerCfg
+    holder_release: TriggerCfg | None = Field(None, description="confirms the holder opened; optional")
+
+
+# --------------------------------------------------------------------------- holder output
+
+
+class NoHolderCfg(Strict):
+    """No holder output: the holder is released by the capsule itself."""
+
+    type: Literal["none"]
+
+
+class MockHolderCfg(Strict):
+    type: Literal["mock"]
+
+
+class SimHolderCfg(Strict):
+    type: Literal["sim"]
+
+
+class GpioHolderCfg(Strict):
+    """A GPIO output line: a pulse or a level opens the holder."""
+
+    type: Literal["gpio"]
+    chip: str = "/dev/gpiochip0"
+    line: int | str
+    mode: Literal["pulse", "level"] = "pulse"
+    pulse: Positive = Field(0.1, description="pulse length, s")
+    active_low: bool = False
+
+
+class BridgeHolderCfg(Strict):
+    """The bridge MCU drives the holder output."""
+
+    type: Literal["bridge"]
+    port: str | None = None
+    mode: Literal["pulse", "level"] = "pulse"
+    pulse: Positive = 0.1
+
+
+class ServoChannelHolderCfg(Strict):
+    """A radio channel or bus servo that opens the holder."""
+
+    type: Literal["servo-channel"]
+    channel: int | None = Field(None, ge=1, le=16)
+    id: int | None = Field(None, ge=0, le=252)
+    closed_us: Positive = 1000.0
+    open_us: Positive = 2000.0
+
+    @model_validator(mode="after")
+    def _one_target(self) -> "ServoChannelHolderCfg":
+        if (self.channel is None) == (self.id is None):
+            raise ValueError("give exactly one of channel (radio) or id (bus servo)")
+        return self
+
+
+HolderCfg = Annotated[
+    Union[NoHolderCfg, MockHolderCfg, SimHolderCfg, GpioHolderCfg, BridgeHolderCfg, ServoChannelHolderCfg],
+    Field(discriminator="type"),
+]
+
+SERIAL_ACTUATORS = ("dynamixel", "feetech", "radio-bridge", "radio-crsf")
+RADIO_ACTUATORS = ("radio-bridge", "radio-crsf")
+BUS_ACTUATORS = ("dynamixel", "feetech")

@@ -1,0 +1,243 @@
+"""Loading a rig file: safe YAML, ``extends``, schema validation and one-line errors.
+
+Every problem becomes a ``RigError`` whose text is one line naming the file, the line, the
+field path and what to do, e.g.
+``rig.yaml:41: actuator.joints[2].limits: lower limit 1.2 is above upper limit 0.4; swap them``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from ..errors import UsageError
+from .checks import cross_check
+from .schema import Rig
+
+
+class RigError(UsageError):
+    """A rig file that cannot be used; ``str()`` is the one-line message."""
+
+    def __init__(self, file: str | Path, field: str, message: str, line: int | None = None) -> None:
+        self.file = str(file)
+        self.field = field
+        self.message = message
+        self.line = line
+        where = self.file if line is None else f"{self.file}:{line}"
+        super().__init__(f"{where}: {field}: {message}" if field else f"{where}: {message}")
+
+
+# --------------------------------------------------------------------------- YAML
+
+
+class _Lines(dict):
+    """A mapping that remembers the source line (1-based) of each key."""
+
+    lines: dict[str, int]
+
+
+class _RigYamlLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and records key lines."""
+
+
+def _construct_mapping(loader: _RigYamlLoader, node: yaml.MappingNode) -> _Lines:
+    loader.flatten_mapping(node)
+    out = _Lines()
+    out.lines = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if not isinstance(key, (str, int, float, bool)) or key is None:
+            raise yaml.constructor.ConstructorError(
+                None, None, "mapping keys must be plain names", key_node.start_mark
+            )
+        key = str(key)
+        if key in out:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first on line {out.lines[key]})", key_node.start_mark
+            )
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.lines[key] = key_node.start_mark.line + 1
+    return out
+
+
+_RigYamlLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def read_yaml(path: Path) -> Any:
+    """Read one YAML document safely (no object-building tags, no duplicate keys)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RigError(path, "", "file not found; check the path") from None
+    except IsADirectoryError:
+        raise RigError(path, "", "is a directory, not a rig file") from None
+    except UnicodeDecodeError:
+        raise RigError(path, "", "is not UTF-8 text") from None
+    try:
+        return yaml.load(text, Loader=_RigYamlLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        line = mark.line + 1 if mark else None
+        problem = e.problem or e.context or "malformed YAML"
+        if "could not determine a constructor" in str(problem) or (e.problem and "tag" in e.problem):
+            problem = f"{problem.strip()}; rig files may not use YAML tags (plain values only)"
+        raise RigError(path, "", problem.strip(), line) from None
+    except yaml.YAMLError as e:
+        raise RigError(path, "", f"malformed YAML: {e}") from None
+
+
+def _merge(base: Any, over: Any) -> Any:
+    """Deep-merge mappings; anything else in ``over`` replaces ``base``."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = _Lines({**base})
+        out.lines = {**getattr(base, "lines", {}), **getattr(over, "lines", {})}
+        for k, v in over.items():
+            out[k] = _merge(base[k], v) if k in base else v
+        return out
+    return over
+
+
+def _read_with_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    data = read_yaml(path)
+    if data is None:
+        raise RigError(path, "", "the file is empty; start from config/mock.yaml")
+    if not isinstance(data, dict):
+        raise RigError(path, "", f"the top level must be a mapping of sections, not a {type(data).__name__}")
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise RigError(path, "extends", "must be the path of another rig file")
+    ppath = (path.parent / parent).resolve()
+    if ppath in seen or ppath == path.resolve():
+        raise RigError(path, "extends", f"{parent!r} extends itself in a loop")
+    if not ppath.exists():
+        raise RigError(path, "extends", f"file {parent!r} does not exist; paths are relative to the rig file")
+    return _merge(_read_with_extends(ppath, seen + (path.resolve(),)), data)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def _unwrap(tp: Any) -> list[Any]:
+    """The concrete types inside Optional/Union/Annotated."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Annotated:
+        return _unwrap(typing.get_args(tp)[0])
+    if origin in (typing.Union, types.UnionType):
+        return [t for a in typing.get_args(tp) for t in _unwrap(a)]
+    return [tp]
+
+
+def _model_fields_at(loc: tuple) -> list[str] | None:
+    """Field names of the model that holds the last element of a pydantic error location."""
+    current: list[Any] = [Rig]
+    for elem in loc[:-1]:
+        nxt: list[Any] = []
+        for tp in current:
+            for t in _unwrap(tp):
+                origin = typing.get_origin(t)
+                if isinstance(elem, int) and origin in (list, tuple):
+                    nxt.append(typing.get_args(t)[0])
+                elif isinstance(elem, str) and isinstance(t, type) and issubclass(t, BaseModel):
+                    if elem in t.model_fields:
+                        nxt.append(t.model_fields[elem].annotation)
+                    else:  # a union tag: keep the member whose type literal matches
+                        f = t.model_fields.get("type")
+                        if f is not None and elem in typing.get_args(_unwrap(f.annotation)[0]):
+                            nxt.append(t)
+        current = nxt
+    names = [n for t in current for u in _unwrap(t) if isinstance(u, type) and issubclass(u, BaseModel)
+             for n in u.model_fields if n != "source"]
+    return names or None
+
+
+def _path_and_line(data: Any, loc: tuple) -> tuple[str, int | None]:
+    """Render a pydantic location as ``a.b[2].c`` against the input, with the key's line."""
+    parts: list[str] = []
+    line = None
+    cur = data
+    for i, elem in enumerate(loc):
+        if isinstance(elem, int) and isinstance(cur, list):
+            parts.append(f"[{elem}]")
+            cur = cur[elem] if elem < len(cur) else None
+        elif isinstance(elem, str) and isinstance(cur, dict) and elem in cur:
+            parts.append(f".{elem}" if parts else elem)
+            line = getattr(cur, "lines", {}).get(elem, line)
+            cur = cur[elem]
+        elif isinstance(elem, str) and (i == len(loc) - 1 or not isinstance(cur, dict)):
+            if not elem.startswith(("function-", "tuple[", "list[")):
+                parts.append(f".{elem}" if parts else elem)
+        # otherwise a union tag or validator name pydantic put in the path: not a key
+    return "".join(parts), line
+
+
+def _describe(err: dict, data: Any) -> tuple[str, str, int | None]:
+    loc = tuple(err["loc"])
+    kind = err["type"]
+    field, line = _path_and_line(data, loc)
+    got = err.get("input")
+    if kind == "extra_forbidden":
+        key = str(loc[-1])
+        known = _model_fields_at(loc) or []
+        close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+        hint = f"did you mean {close[0]!r}?" if close else f"valid keys: {', '.join(known)}"
+        return field, f"unknown key {key!r}; {hint}", line
+    if kind == "missing":
+        return field, "required but missing; add it (see the rig-file reference in README.md)", line
+    if kind == "union_tag_invalid":
+        ctx = err.get("ctx", {})
+        return field, f"unknown type {ctx.get('tag')!r}; valid types: {ctx.get('expected_tags')}", line
+    if kind == "union_tag_not_found":
+        return field, "needs a 'type' key naming the backend", line
+    if kind == "model_type" or kind == "model_attributes_type":
+        return field, f"must be a mapping of keys, not {type(got).__name__} {got!r}", line
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    elif msg.startswith("Assertion failed, "):
+        msg = msg[len("Assertion failed, "):]
+    elif got is not None and not isinstance(got, (dict, list)):
+        msg = f"{msg[0].lower()}{msg[1:]} (got {got!r})"
+    return field, msg, line
+
+
+# --------------------------------------------------------------------------- API
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Load, validate and cross-check a rig file; raises ``RigError`` (one line) on any problem."""
+    path = Path(path)
+    data = _read_with_extends(path)
+    try:
+        rig = Rig.model_validate(data, context={"base_dir": path.parent})
+    except ValidationError as e:
+        errors = e.errors(include_url=False)
+        # a union that failed on several members reports the tag mismatch first; prefer it
+        errors.sort(key=lambda x: x["type"] not in ("union_tag_invalid", "extra_forbidden", "missing"))
+        field, msg, line = _describe(errors[0], data)
+        more = f" (and {len(errors) - 1} more problem{'s' * (len(errors) > 2)})" if len(errors) > 1 else ""
+        raise RigError(path, field, msg + more, line) from None
+    rig = rig.model_copy(update={"source": path.resolve()})
+    problem = cross_check(rig)
+    if problem is not None:
+        field, msg = problem
+        _, line = _path_and_line(data, _field_to_loc(field))
+        raise RigError(path, field, msg, line)
+    return rig
+
+
+def _field_to_loc(field: str) -> tuple:
+    loc: list[Any] = []
+    for part in field.replace("[", ".[").split("."):
+        if part.startswith("["):
+            loc.append(int(part[1:-1]))
+        elif part:
+            loc.append(part)
+    return tuple(loc)

@@ -1,0 +1,234 @@
+"""The rig file schema: robot geometry, cameras, devices, control, telemetry and the twin.
+
+Frames: the rack (world) frame is fixed to the drop rack; the base frame is fixed to the
+robot's base body; each joint frame is fixed to the link it moves. SI units throughout.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from .devices import ActuatorCfg, CameraCfg, HolderCfg, TriggersCfg
+from .types import (
+    Direction,
+    ExistingFile,
+    Frame,
+    Inertia,
+    Limits,
+    NameList,
+    NonNegative,
+    Positive,
+    Real,
+    RigPath,
+    Rotation,
+    Strict,
+    Vec3,
+)
+
+
+class WindowCfg(Strict):
+    """The microgravity window that starts at drop-start."""
+
+    duration: Positive = Field(10.0, description="length of the microgravity window, s")
+    stow_margin: NonNegative = Field(1.0, description="stow the arm this long before the window closes, s")
+    after_stow: Literal["hold", "torque_off"] = "hold"
+
+    @model_validator(mode="after")
+    def _margin(self) -> "WindowCfg":
+        if self.stow_margin >= self.duration:
+            raise ValueError(f"stow_margin {self.stow_margin:g} s is not shorter than the window {self.duration:g} s")
+        return self
+
+
+class SequenceCfg(Strict):
+    """Timeouts of the drop sequence."""
+
+    arm_timeout: Positive = Field(600.0, description="give up when drop-start has not come this long after arming, s")
+    release_confirm_timeout: Positive = Field(0.5, description="wait this long for the holder-release input, s")
+    require_release_confirm: bool = Field(False, description="abort when the holder-release input never confirms")
+    lost_timeout: Positive = Field(0.5, description="end as lost when the base is not measured for this long, s")
+
+
+class MarkCfg(Strict):
+    """A mark fixed on the base (or the target): its position and the outward face normal."""
+
+    name: str = Field(min_length=1)
+    position: Vec3 = Field(description="mark centre in the base frame (target marks: rack frame), m")
+    normal: Direction = Field(description="outward normal of the face it sits on (same frame)")
+    cameras: NameList = Field(description="the camera(s) it is meant for")
+    radius: Positive = Field(0.004, description="mark radius, m")
+
+
+class MassCfg(Strict):
+    mass: Positive = Field(description="kg")
+    com: Vec3 = Field((0.0, 0.0, 0.0), description="centre of mass in the body's frame, m")
+    inertia: Inertia = Field(description="about the centre of mass, in the body's frame, kg m^2")
+
+
+class BaseCfg(MassCfg):
+    """The free-floating base body: mass properties, box size and its marks."""
+
+    size: Vec3 = Field((0.1, 0.1, 0.1), description="box extent along the base axes, m (twin and occlusion)")
+    marks: list[MarkCfg] = Field(min_length=3)
+
+
+class LinkCfg(MassCfg):
+    radius: Positive = Field(0.008, description="link capsule radius for the twin, m")
+
+
+class JointCfg(Strict):
+    """A revolute joint: its frame at q = 0 relative to the parent frame, and its axis."""
+
+    name: str = Field(min_length=1)
+    origin: Frame = Field(description="joint frame at q = 0 in the parent (base or previous joint) frame")
+    axis: Direction = Field(description="rotation axis in the joint frame")
+    limits: Limits = Field(description="joint angle limits, rad")
+    rate_limit: Positive = Field(description="joint speed limit, rad/s")
+    link: LinkCfg
+
+
+class ArmCfg(Strict):
+    joints: list[JointCfg] = Field(min_length=1)
+    tip: Vec3 = Field(description="tip point in the last joint frame, m")
+    stow: list[Real] = Field(description="stowed joint angles, rad (also the held pose)")
+
+
+class TargetCfg(Strict):
+    """The capture target: a fixed point in the rack frame, or marks that are tracked."""
+
+    position: Vec3 | None = Field(None, description="target point in the rack frame, m")
+    marks: list[MarkCfg] = Field(default_factory=list, description="target marks (positions in the rack frame)")
+    tolerance: Positive = Field(0.01, description="capture when the tip is this close, m")
+    capture_frames: int = Field(3, ge=1, description="... for this many consecutive frames")
+
+    @model_validator(mode="after")
+    def _some_target(self) -> "TargetCfg":
+        if self.position is None and not self.marks:
+            raise ValueError("give the target a position or marks")
+        return self
+
+
+class TrackingCfg(Strict):
+    mode: Literal["correlation", "centroid"] = "correlation"
+    template: int = Field(16, ge=4, le=128, description="template window size, px")
+    search: int = Field(24, ge=2, le=256, description="search distance either way, px")
+    min_score: float = Field(0.6, ge=0.0, le=1.0, description="correlation score below which a window is lost")
+    layout: Literal["full", "scaled"] = Field("full", description="quadrant canvas: full-resolution or hardware-scaled")
+
+
+POSE_METHODS = ("joint", "stereo", "nonstereo", "stereo-linear", "nonstereo-linear")
+PoseMethod = Literal["joint", "stereo", "nonstereo", "stereo-linear", "nonstereo-linear"]
+
+
+class PoseCfg(Strict):
+    method: PoseMethod = "joint"
+    record: list[PoseMethod] = Field(
+        default_factory=lambda: ["stereo", "nonstereo"],
+        description="methods also run every frame for the record",
+    )
+    pixel_sigma: Positive = Field(0.3, description="assumed pixel noise for covariance, px")
+
+
+class ControlCfg(Strict):
+    law: Literal["ik", "gjm"] = "ik"
+    gain: Positive = Field(4.0, description="gjm: tip velocity per metre of error, 1/s")
+    damping: Positive = Field(0.02, description="damped least squares damping")
+    max_tip_speed: Positive = Field(0.4, description="gjm: tip speed limit, m/s")
+
+
+class TelemetryCfg(Strict):
+    enabled: bool = True
+    dir: RigPath | None = Field(None, description="log directory; default ./logs in the working directory")
+    image_every: int = Field(1, ge=0, description="record every n-th canvas (0 = no images)")
+    jpeg_quality: int = Field(80, ge=10, le=100)
+    flush_interval: Positive = Field(0.25, description="seconds between chunk flushes")
+    queue_size: int = Field(256, ge=8)
+
+
+class RealtimeCfg(Strict):
+    sched_fifo_priority: int | None = Field(50, ge=1, le=99, description="SCHED_FIFO priority; None = normal")
+    cpu_affinity: list[int] | None = Field(None, description="CPUs for the loop thread")
+    mlockall: bool = True
+    freeze_gc: bool = True
+    deadline: Positive | None = Field(None, description="per-frame deadline, s; default one frame period")
+
+
+class ReleaseCfg(Strict):
+    """The release disturbance the holder gives the base, in the rack frame."""
+
+    linear_momentum: Vec3 = Field((0.0, 0.0, 0.0), description="N s")
+    angular_momentum: Vec3 = Field((0.0, 0.0, 0.0), description="N m s, about the base's centre of mass")
+
+
+class ServoModelCfg(Strict):
+    kind: Literal["rc", "bus"] = "rc"
+    latency: NonNegative = Field(0.02, description="command latency, s")
+    max_speed: Positive = Field(6.0, description="rad/s")
+    max_torque: Positive = Field(0.5, description="N m")
+    kp: Positive = Field(4.0, description="position gain, N m/rad")
+    kv: NonNegative = Field(0.05, description="velocity damping, N m s/rad")
+
+
+class SimCameraRenderCfg(Strict):
+    background: int = Field(25, ge=0, le=255)
+    mark_level: int = Field(230, ge=0, le=255)
+    blur_px: NonNegative = Field(0.8, description="Gaussian blur sigma, px")
+    noise: NonNegative = Field(2.0, description="grey-level noise sigma")
+    seed: int = 0
+
+
+class TwinCfg(Strict):
+    """The physics twin used by bench runs and `sim` devices."""
+
+    timestep: Positive = Field(0.001, description="physics step, s")
+    gravity: Real = Field(9.81, description="before drop-start, m/s^2 along -z of the rack")
+    holder: Frame = Field(Frame(), description="base pose while held, rack frame")
+    drop_start: NonNegative = Field(1.0, description="drop-start fires this long after arming, s")
+    release_delay: NonNegative = Field(0.03, description="holder opens this long after it is commanded, s")
+    release: ReleaseCfg = ReleaseCfg()
+    servo: ServoModelCfg = ServoModelCfg()
+    render: SimCameraRenderCfg = SimCameraRenderCfg()
+    calibration_error_px: NonNegative = Field(0.0, description="perturb the cameras the loop believes in, px RMS")
+
+
+class Rig(Strict):
+    """A whole rig file."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$", description="rig name (used in log names)")
+    rate_hz: Positive = Field(60.0, description="control loop rate, Hz")
+    window: WindowCfg = WindowCfg()
+    sequence: SequenceCfg = SequenceCfg()
+    calibration: ExistingFile = Field(description="calibration file (jamicbot calibrate writes it)")
+    cameras: list[CameraCfg] = Field(min_length=1)
+    base: BaseCfg
+    arm: ArmCfg
+    target: TargetCfg
+    tracking: TrackingCfg = TrackingCfg()
+    pose: PoseCfg = PoseCfg()
+    control: ControlCfg = ControlCfg()
+    actuator: ActuatorCfg
+    triggers: TriggersCfg
+    holder: HolderCfg
+    telemetry: TelemetryCfg = TelemetryCfg()
+    realtime: RealtimeCfg = RealtimeCfg()
+    twin: TwinCfg = TwinCfg()
+
+    # set by the loader: the file this rig came from
+    source: Path | None = Field(None, exclude=True)
+
+    def camera(self, name: str) -> CameraCfg:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    @property
+    def camera_names(self) -> list[str]:
+        return [c.name for c in self.cameras]
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [j.name for j in self.arm.joints]
