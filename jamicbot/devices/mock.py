@@ -257,9 +257,9 @@ class MockTrigger(FaultInjector, TriggerInput):
         return [TriggerEvent(self.name, t, now - t, "mock edge") for t in due]
 
     def _wait(self, timeout: float) -> None:
-        nxt = min(self._pending, default=None)
         now = self.clock.now()
-        self.clock.sleep_until(now + timeout if nxt is None else min(nxt, now + timeout))
+        nxt = min((t for t in self._pending if t > now), default=now + timeout)
+        self.clock.sleep_until(min(nxt, now + timeout))
 
     def describe(self) -> str:
         return "mock, " + ("by hand" if self.at is None else f"fires {self.at:g} s after enable")

@@ -84,10 +84,12 @@ def read_yaml(path: Path) -> Any:
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line = mark.line + 1 if mark else None
-        problem = e.problem or e.context or "malformed YAML"
-        if "could not determine a constructor" in str(problem) or (e.problem and "tag" in e.problem):
-            problem = f"{problem.strip()}; rig files may not use YAML tags (plain values only)"
-        raise RigError(path, "", problem.strip(), line) from None
+        problem = (e.problem or e.context or "").strip()
+        if "could not determine a constructor" in problem or "tag" in problem:
+            problem = f"{problem}; rig files may not use YAML tags (plain values only)"
+        elif "duplicate key" not in problem and "mapping keys" not in problem:
+            problem = f"malformed YAML: {problem}; check the brackets, quotes and indentation"
+        raise RigError(path, "", problem, line) from None
     except yaml.YAMLError as e:
         raise RigError(path, "", f"malformed YAML: {e}") from None
 
@@ -171,6 +173,8 @@ def _path_and_line(data: Any, loc: tuple) -> tuple[str, int | None]:
             parts.append(f".{elem}" if parts else elem)
             line = getattr(cur, "lines", {}).get(elem, line)
             cur = cur[elem]
+        elif isinstance(cur, dict) and cur.get("type") == elem:
+            continue  # the union member pydantic names by its tag: not a key
         elif isinstance(elem, str) and (i == len(loc) - 1 or not isinstance(cur, dict)):
             if not elem.startswith(("function-", "tuple[", "list[")):
                 parts.append(f".{elem}" if parts else elem)

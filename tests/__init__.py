@@ -1,0 +1,1 @@
+"""jamicbot test suite."""
