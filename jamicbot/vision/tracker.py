@@ -1,0 +1,371 @@
+"""Window tracker: small windows that follow marks from frame to frame.
+
+Image coordinates: u to the right (column), v down (row), in pixels; pixel centres sit at
+integer coordinates, so pixel (u, v) covers [u - 0.5, u + 0.5] x [v - 0.5, v + 0.5]. A
+window of an even size T centred on (u, v) spans the pixel centres u - (T-1)/2 .. u + (T-1)/2.
+
+Each frame, every window searches +-``search`` pixels around a predicted centre: the caller's
+prediction (projected from the predicted base pose) when given, else constant velocity from
+the window's own history. Two matchers:
+
+- ``"correlation"`` (default, like the original tracking vision board): normalised
+  correlation of the window's template with the search patch only (OpenCV
+  ``TM_CCOEFF_NORMED``), peak refined to sub-pixel by a least-squares paraboloid fit on the
+  3x3 neighbourhood of the best integer match. Score: the correlation peak in [-1, 1].
+- ``"centroid"`` (bright dot marks): the brightest spot in the search area (3x3-smoothed),
+  then the intensity centroid of a template-sized window around it, background-subtracted
+  (median of the window's border ring) and thresholded at ``centroid_threshold`` of the spot's
+  contrast. Score: the spot's contrast relative to its contrast when the window was added,
+  capped at 1.
+
+A window is flagged lost, with a reason, when its score is under ``min_score``, its peak lies
+on the border of the search area (the mark moved further than ``search``), the search area
+leaves the image, or (correlation) the matched patch's contrast fell under ``min_contrast``
+of the original template's (a face turning away: correlation itself is blind to gain).
+
+A lost window is searched again only where a prediction is trustworthy: the caller's
+prediction, or its own constant-velocity extrapolation for at most ``coast`` frames after its
+last good match; it is re-acquired when the score passes the stricter ``reacquire`` threshold.
+
+Template refresh (correlation) without drift: at most every ``refresh_every`` frames, when the
+score is at least ``refresh``, the original template (the anchor) is matched in a +-2 px area
+around the tracked position; when it agrees (anchor score >= ``min_score`` and within 0.5 px),
+the reported position is the anchor's and the new template is resampled from the frame
+centred on that sub-pixel position. Otherwise the current template is kept.
+
+Windows hold copies of image data only; no frame is referenced after ``add`` or ``update``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+_ANCHOR_RADIUS = 2  # pixels searched around the tracked position when checking the anchor
+_ANCHOR_AGREEMENT = 0.5  # pixels: max distance between anchor and tracked positions for a refresh
+
+
+@dataclass(frozen=True)
+class Track:
+    """Result of one window in one frame.
+
+    uv: position (pixels); for a lost window, its last good position. score: match score
+    (see WindowTracker). lost: the window did not find its mark in this frame. reason: why
+    it is lost ("" when tracked).
+    """
+
+    uv: tuple[float, float]
+    score: float
+    lost: bool
+    reason: str = ""
+
+
+@dataclass
+class _Window:
+    template: np.ndarray  # float32 (T, T), current template (correlation mode)
+    anchor: np.ndarray  # float32 (T, T), template taken at add()
+    anchor_std: float  # grey levels
+    ref_contrast: float  # grey levels (centroid mode)
+    uv: tuple[float, float]  # last good position
+    vel: tuple[float, float] = (0.0, 0.0)  # pixels per frame
+    lost: bool = False
+    reason: str = ""
+    frames_since_good: int = 0
+    frames_since_refresh: int = 0
+
+
+@dataclass(frozen=True)
+class _Match:
+    uv: tuple[float, float]
+    score: float
+    reason: str  # "" when the match is usable
+    contrast: float = 0.0  # correlation: matched patch std (grey levels)
+
+
+def _as_grey_f32(patch: np.ndarray) -> np.ndarray:
+    if patch.ndim == 3:
+        patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
+    return patch.astype(np.float32)
+
+
+def _check_image(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3))):
+        raise ValueError(f"image must be (H, W) grey or (H, W, 3) BGR, got shape {image.shape}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.dtype not in (np.uint8, np.uint16, np.float32):
+        raise ValueError(f"image dtype must be uint8, uint16 or float32, got {image.dtype}")
+    return image
+
+
+def _subpixel_peak(r: np.ndarray, ix: int, iy: int) -> tuple[float, float]:
+    """Offset of the maximum of the least-squares paraboloid through the 3x3 block at (ix, iy)."""
+    (a, b, c), (d, e, f), (g, h, i) = r[iy - 1 : iy + 2, ix - 1 : ix + 2].tolist()
+    gx = (c + f + i - a - d - g) / 6.0
+    gy = (g + h + i - a - b - c) / 6.0
+    col_l, col_c, col_r = a + d + g, b + e + h, c + f + i
+    row_t, row_c, row_b = a + b + c, d + e + f, g + h + i
+    hxx = (col_l + col_r - 2.0 * col_c) / 3.0  # second derivative, = 2 * quadratic coefficient
+    hyy = (row_t + row_b - 2.0 * row_c) / 3.0
+    hxy = (a + i - c - g) / 4.0
+    det = hxx * hyy - hxy * hxy
+    if hxx < 0 and det > 0:
+        dx = (-gx * hyy + gy * hxy) / det
+        dy = (-gy * hxx + gx * hxy) / det
+    else:  # not a proper maximum: separable parabolas through the centre row and column
+        dx = 0.5 * (d - f) / (d - 2 * e + f) if (d - 2 * e + f) < 0 else 0.0
+        dy = 0.5 * (b - h) / (b - 2 * e + h) if (b - 2 * e + h) < 0 else 0.0
+    return min(max(dx, -1.0), 1.0), min(max(dy, -1.0), 1.0)
+
+
+class WindowTracker:
+    """Tracks named windows on a stream of frames (see the module docstring for the method).
+
+    template: window side (pixels). search: search radius (pixels) around the prediction.
+    mode: "correlation" or "centroid". min_score: loss threshold (default 0.7 for
+    correlation, 0.35 for centroid). reacquire: stricter threshold for re-acquiring a lost
+    window (default halfway between min_score and 1). refresh: minimum score for a template
+    refresh (None: never refresh). refresh_every: frames between refresh attempts.
+    min_contrast: correlation only, loss when the matched patch's standard deviation falls
+    under this fraction of the original template's. coast: frames after a loss during which a
+    window's own prediction still counts as trustworthy. centroid_threshold: fraction of the
+    spot's contrast under which pixels do not count in the centroid.
+    """
+
+    def __init__(
+        self,
+        template: int = 16,
+        search: int = 24,
+        mode: str = "correlation",
+        min_score: float | None = None,
+        refresh: float | None = 0.9,
+        reacquire: float | None = None,
+        refresh_every: int = 10,
+        min_contrast: float = 0.3,
+        coast: int = 5,
+        centroid_threshold: float = 0.2,
+    ) -> None:
+        if mode not in ("correlation", "centroid"):
+            raise ValueError(f"mode must be 'correlation' or 'centroid', not {mode!r}")
+        if int(template) != template or template < 4:
+            raise ValueError(f"template must be an integer >= 4 pixels, got {template}")
+        if int(search) != search or search < 2:
+            raise ValueError(f"search must be an integer >= 2 pixels, got {search}")
+        if min_score is None:
+            min_score = 0.7 if mode == "correlation" else 0.35
+        if reacquire is None:
+            reacquire = 0.5 * (1.0 + min_score)
+        if reacquire < min_score:
+            raise ValueError(f"reacquire ({reacquire}) must be >= min_score ({min_score})")
+        if refresh_every < 1 or coast < 0:
+            raise ValueError("refresh_every must be >= 1 and coast >= 0 frames")
+        if not 0.0 < centroid_threshold < 1.0:
+            raise ValueError(f"centroid_threshold must be in (0, 1), got {centroid_threshold}")
+        self.template = int(template)
+        self.search = int(search)
+        self.mode = mode
+        self.min_score = float(min_score)
+        self.reacquire = float(reacquire)
+        self.refresh = None if refresh is None else float(refresh)
+        self.refresh_every = int(refresh_every)
+        self.min_contrast = float(min_contrast)
+        self.coast = int(coast)
+        self.centroid_threshold = float(centroid_threshold)
+        self._half = (self.template - 1) / 2.0
+        self._windows: dict[str, _Window] = {}
+        self._coords = np.arange(self.template, dtype=np.float64)
+
+    # -- window set ---------------------------------------------------------------------
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the windows, in the order they were added."""
+        return tuple(self._windows)
+
+    def add(self, name: str, image: np.ndarray, uv: tuple[float, float]) -> Track:
+        """Start a window on the mark at uv (pixels); an existing window of that name is replaced.
+
+        Correlation: the template is resampled from ``image`` centred exactly on uv.
+        Centroid: the window starts at the centroid of the bright spot nearest uv (within 2 px).
+        """
+        image = _check_image(image)
+        u, v = float(uv[0]), float(uv[1])
+        h, w = image.shape[:2]
+        if not (self._half <= u <= w - 1 - self._half and self._half <= v <= h - 1 - self._half):
+            raise ValueError(
+                f"window {name!r}: a {self.template} px window at ({u:.1f}, {v:.1f}) "
+                f"does not fit in the {w}x{h} image"
+            )
+        tmpl = self._resample(image, (u, v))
+        std = float(tmpl.std())
+        if self.mode == "correlation":
+            if std < 1e-3:
+                raise ValueError(f"window {name!r}: the template at ({u:.1f}, {v:.1f}) is flat")
+            win = _Window(tmpl, tmpl.copy(), std, 0.0, (u, v))
+        else:
+            m = self._centroid(image, (u, v), 2, ref_contrast=None)
+            if m.reason:
+                raise ValueError(f"window {name!r}: no bright spot at ({u:.1f}, {v:.1f}): {m.reason}")
+            win = _Window(tmpl, tmpl, std, m.contrast, m.uv)
+        self._windows[name] = win
+        return Track(win.uv, 1.0, False)
+
+    def remove(self, name: str) -> None:
+        """Drop a window; KeyError if there is none of that name."""
+        del self._windows[name]
+
+    def reset(self) -> None:
+        """Drop every window."""
+        self._windows.clear()
+
+    # -- per frame ----------------------------------------------------------------------
+
+    def update(
+        self, image: np.ndarray, predictions: Mapping[str, tuple[float, float]] | None = None
+    ) -> dict[str, Track]:
+        """Search every window in ``image``; returns {name: Track} for every window.
+
+        predictions: optional {name: (u, v)} predicted centres (pixels) from the caller.
+        """
+        image = _check_image(image)
+        predictions = predictions or {}
+        unknown = set(predictions) - set(self._windows)
+        if unknown:
+            raise ValueError(f"predictions for unknown windows: {sorted(unknown)}")
+        out: dict[str, Track] = {}
+        for name, win in self._windows.items():
+            out[name] = self._update_window(win, image, predictions.get(name))
+        return out
+
+    def _update_window(self, win: _Window, image: np.ndarray, given) -> Track:
+        n = win.frames_since_good + 1
+        if given is not None:
+            pred = (float(given[0]), float(given[1]))
+        elif not win.lost or n <= self.coast + 1:
+            pred = (win.uv[0] + win.vel[0] * n, win.uv[1] + win.vel[1] * n)
+        else:
+            win.frames_since_good = n
+            return Track(win.uv, 0.0, True, win.reason or "no prediction")
+        if self.mode == "correlation":
+            m = self._correlate(image, win.template, pred, self.search)
+            if not m.reason and m.contrast < self.min_contrast * win.anchor_std:
+                m = _Match(m.uv, m.score, f"faded (contrast {m.contrast / win.anchor_std:.2f})", m.contrast)
+        else:
+            m = self._centroid(image, pred, self.search, win.ref_contrast)
+        threshold = self.reacquire if win.lost else self.min_score
+        reason = m.reason or (f"score {m.score:.2f} < {threshold:.2f}" if m.score < threshold else "")
+        if reason:
+            win.lost, win.reason, win.frames_since_good = True, reason, n
+            return Track(win.uv, m.score, True, reason)
+        uv = m.uv
+        if self.mode == "correlation":
+            uv = self._maybe_refresh(win, image, m)
+        if win.lost:
+            win.vel = (0.0, 0.0)
+        else:
+            win.vel = ((uv[0] - win.uv[0]) / n, (uv[1] - win.uv[1]) / n)
+        win.uv, win.lost, win.reason, win.frames_since_good = uv, False, "", 0
+        return Track(uv, m.score, False)
+
+    def _maybe_refresh(self, win: _Window, image: np.ndarray, m: _Match) -> tuple[float, float]:
+        win.frames_since_refresh += 1
+        if self.refresh is None or m.score < self.refresh or win.frames_since_refresh < self.refresh_every:
+            return m.uv
+        win.frames_since_refresh = 0
+        a = self._correlate(image, win.anchor, m.uv, _ANCHOR_RADIUS)
+        if a.reason or a.score < self.min_score or math.dist(a.uv, m.uv) > _ANCHOR_AGREEMENT:
+            return m.uv
+        win.template = self._resample(image, a.uv)
+        return a.uv
+
+    # -- matchers -----------------------------------------------------------------------
+
+    def _resample(self, image: np.ndarray, uv: tuple[float, float]) -> np.ndarray:
+        patch = cv2.getRectSubPix(image, (self.template, self.template), uv, patchType=cv2.CV_32F)
+        return _as_grey_f32(patch)
+
+    def _region(self, image: np.ndarray, centre: tuple[float, float], radius: int):
+        """Integer search region whose window top-left corners span +-radius around centre.
+
+        Returns (x0, y0, patch, clipped_left, clipped_top, clipped_right, clipped_bottom) or None
+        when the clipped region leaves fewer than 3 window positions along an axis.
+        """
+        T = self.template
+        h, w = image.shape[:2]
+        if not (math.isfinite(centre[0]) and math.isfinite(centre[1])):
+            return None
+        tx = int(round(centre[0] - self._half))
+        ty = int(round(centre[1] - self._half))
+        x0, y0 = tx - radius, ty - radius
+        x1, y1 = tx + radius + T, ty + radius + T
+        cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        if cx1 - cx0 < T + 2 or cy1 - cy0 < T + 2:
+            return None
+        patch = _as_grey_f32(image[cy0:cy1, cx0:cx1])
+        return cx0, cy0, patch, cx0 > x0, cy0 > y0, cx1 < x1, cy1 < y1
+
+    def _border_reason(self, ix, iy, nx, ny, clip) -> str:
+        cl, ct, cr, cb = clip
+        on = (ix == 0, iy == 0, ix == nx - 1, iy == ny - 1)
+        if not any(on):
+            return ""
+        if any(o and c for o, c in zip(on, (cl, ct, cr, cb))):
+            return "leaves image"
+        return "peak on search border"
+
+    def _correlate(self, image, tmpl, centre, radius) -> _Match:
+        reg = self._region(image, centre, radius)
+        if reg is None:
+            return _Match(centre, 0.0, "leaves image")
+        x0, y0, patch, *clip = reg
+        res = cv2.matchTemplate(patch, tmpl, cv2.TM_CCOEFF_NORMED)
+        _, score, _, (ix, iy) = cv2.minMaxLoc(res)
+        ny, nx = res.shape
+        reason = self._border_reason(ix, iy, nx, ny, clip)
+        if reason:
+            return _Match((x0 + ix + self._half, y0 + iy + self._half), score, reason)
+        dx, dy = _subpixel_peak(res, ix, iy)
+        T = self.template
+        _, sd = cv2.meanStdDev(patch[iy : iy + T, ix : ix + T])
+        uv = (x0 + ix + dx + self._half, y0 + iy + dy + self._half)
+        return _Match(uv, float(score), "", float(sd[0, 0]))
+
+    def _centroid(self, image, centre, radius, ref_contrast: float | None) -> _Match:
+        T = self.template
+        reg = self._region(image, centre, radius)
+        if reg is None:
+            return _Match(centre, 0.0, "leaves image")
+        x0, y0, patch, *clip = reg
+        smooth = cv2.blur(patch, (3, 3))
+        _, _, _, (px, py) = cv2.minMaxLoc(smooth)
+        # window top-left so that the window is centred on the peak pixel
+        ix, iy = px - T // 2, py - T // 2
+        ny, nx = patch.shape[0] - T + 1, patch.shape[1] - T + 1
+        if not (0 <= ix < nx and 0 <= iy < ny):
+            ix, iy = min(max(ix, 0), nx - 1), min(max(iy, 0), ny - 1)
+            reason = self._border_reason(ix, iy, nx, ny, clip) or "peak on search border"
+            return _Match((x0 + ix + self._half, y0 + iy + self._half), 0.0, reason)
+        reason = self._border_reason(ix, iy, nx, ny, clip)
+        win = patch[iy : iy + T, ix : ix + T]
+        ring = np.concatenate((win[0], win[-1], win[1:-1, 0], win[1:-1, -1]))
+        bg = float(np.median(ring))
+        contrast = float(smooth[py, px]) - bg
+        score = 1.0 if ref_contrast is None else min(max(contrast / ref_contrast, 0.0), 1.0)
+        if contrast <= 0:
+            return _Match(centre, 0.0, "no bright spot")
+        weights = win - np.float32(bg + self.centroid_threshold * contrast)
+        np.maximum(weights, 0.0, out=weights)
+        total = float(weights.sum())
+        if total <= 0:
+            return _Match(centre, 0.0, "no bright spot")
+        cu = float(weights.sum(axis=0) @ self._coords) / total
+        cv = float(weights.sum(axis=1) @ self._coords) / total
+        uv = (x0 + ix + cu, y0 + iy + cv)
+        if not reason and ref_contrast is not None and score < self.min_score:
+            reason = f"faded (contrast {score:.2f})"
+        return _Match(uv, score, reason, contrast)
