@@ -4,6 +4,7 @@ Pure numpy/OpenCV: no device, clock or file I/O. Image coordinates everywhere: u
 right (column), v down (row), in pixels, with pixel centres at integer coordinates.
 """
 
+from jamicbot.vision.quadrant import Canvas, QuadLayout, Region
 from jamicbot.vision.tracker import Track, WindowTracker
 
-__all__ = ["Track", "WindowTracker"]
+__all__ = ["Canvas", "QuadLayout", "Region", "Track", "WindowTracker"]

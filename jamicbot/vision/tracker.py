@@ -86,10 +86,12 @@ class _Match:
     contrast: float = 0.0  # correlation: matched patch std (grey levels)
 
 
+def _as_grey(patch: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
+
+
 def _as_grey_f32(patch: np.ndarray) -> np.ndarray:
-    if patch.ndim == 3:
-        patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
-    return patch.astype(np.float32)
+    return _as_grey(patch).astype(np.float32)
 
 
 def _check_image(image: np.ndarray) -> np.ndarray:
@@ -178,7 +180,6 @@ class WindowTracker:
         self.centroid_threshold = float(centroid_threshold)
         self._half = (self.template - 1) / 2.0
         self._windows: dict[str, _Window] = {}
-        self._coords = np.arange(self.template, dtype=np.float64)
 
     # -- window set ---------------------------------------------------------------------
 
@@ -292,7 +293,7 @@ class WindowTracker:
     def _region(self, image: np.ndarray, centre: tuple[float, float], radius: int):
         """Integer search region whose window top-left corners span +-radius around centre.
 
-        Returns (x0, y0, patch, clipped_left, clipped_top, clipped_right, clipped_bottom) or None
+        Returns (x0, y0, grey patch in the image's dtype, clipped_left, clipped_top, clipped_right, clipped_bottom) or None
         when the clipped region leaves fewer than 3 window positions along an axis.
         """
         T = self.template
@@ -306,7 +307,7 @@ class WindowTracker:
         cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
         if cx1 - cx0 < T + 2 or cy1 - cy0 < T + 2:
             return None
-        patch = _as_grey_f32(image[cy0:cy1, cx0:cx1])
+        patch = _as_grey(image[cy0:cy1, cx0:cx1])
         return cx0, cy0, patch, cx0 > x0, cy0 > y0, cx1 < x1, cy1 < y1
 
     def _border_reason(self, ix, iy, nx, ny, clip) -> str:
@@ -323,6 +324,7 @@ class WindowTracker:
         if reg is None:
             return _Match(centre, 0.0, "leaves image")
         x0, y0, patch, *clip = reg
+        patch = patch.astype(np.float32)
         res = cv2.matchTemplate(patch, tmpl, cv2.TM_CCOEFF_NORMED)
         _, score, _, (ix, iy) = cv2.minMaxLoc(res)
         ny, nx = res.shape
@@ -351,21 +353,20 @@ class WindowTracker:
             reason = self._border_reason(ix, iy, nx, ny, clip) or "peak on search border"
             return _Match((x0 + ix + self._half, y0 + iy + self._half), 0.0, reason)
         reason = self._border_reason(ix, iy, nx, ny, clip)
-        win = patch[iy : iy + T, ix : ix + T]
+        win = patch[iy : iy + T, ix : ix + T].astype(np.float32)
         ring = np.concatenate((win[0], win[-1], win[1:-1, 0], win[1:-1, -1]))
-        bg = float(np.median(ring))
+        ring.sort()
+        k = ring.size // 2
+        bg = 0.5 * (float(ring[k - 1]) + float(ring[k]))
         contrast = float(smooth[py, px]) - bg
-        score = 1.0 if ref_contrast is None else min(max(contrast / ref_contrast, 0.0), 1.0)
         if contrast <= 0:
             return _Match(centre, 0.0, "no bright spot")
-        weights = win - np.float32(bg + self.centroid_threshold * contrast)
-        np.maximum(weights, 0.0, out=weights)
-        total = float(weights.sum())
-        if total <= 0:
+        score = 1.0 if ref_contrast is None else min(contrast / ref_contrast, 1.0)
+        weights = cv2.threshold(cv2.subtract(win, bg + self.centroid_threshold * contrast), 0.0, 0.0, cv2.THRESH_TOZERO)[1]
+        m = cv2.moments(weights)
+        if m["m00"] <= 0:
             return _Match(centre, 0.0, "no bright spot")
-        cu = float(weights.sum(axis=0) @ self._coords) / total
-        cv = float(weights.sum(axis=1) @ self._coords) / total
-        uv = (x0 + ix + cu, y0 + iy + cv)
+        uv = (x0 + ix + m["m10"] / m["m00"], y0 + iy + m["m01"] / m["m00"])
         if not reason and ref_contrast is not None and score < self.min_score:
             reason = f"faded (contrast {score:.2f})"
         return _Match(uv, score, reason, contrast)
