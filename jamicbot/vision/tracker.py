@@ -339,7 +339,8 @@ class WindowTracker:
 
     def _centroid(self, image, centre, radius, ref_contrast: float | None) -> _Match:
         T = self.template
-        reg = self._region(image, centre, radius)
+        # one extra pixel each side so that spots up to `radius` away are interior peaks
+        reg = self._region(image, centre, radius + 1)
         if reg is None:
             return _Match(centre, 0.0, "leaves image")
         x0, y0, patch, *clip = reg
