@@ -4,7 +4,18 @@ Pure numpy/OpenCV: no device, clock or file I/O. Image coordinates everywhere: u
 right (column), v down (row), in pixels, with pixel centres at integer coordinates.
 """
 
+from jamicbot.vision.detect import Association, Dot, associate, detect_dots
 from jamicbot.vision.quadrant import Canvas, QuadLayout, Region
 from jamicbot.vision.tracker import Track, WindowTracker
 
-__all__ = ["Canvas", "QuadLayout", "Region", "Track", "WindowTracker"]
+__all__ = [
+    "Association",
+    "Canvas",
+    "Dot",
+    "QuadLayout",
+    "Region",
+    "Track",
+    "WindowTracker",
+    "associate",
+    "detect_dots",
+]
