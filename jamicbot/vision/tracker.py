@@ -12,6 +12,10 @@ the window's own history. Two matchers:
   correlation of the window's template with the search patch only (OpenCV
   ``TM_CCOEFF_NORMED``), peak refined to sub-pixel by a least-squares paraboloid fit on the
   3x3 neighbourhood of the best integer match. Score: the correlation peak in [-1, 1].
+  To save time an inner area (+-``inner`` px) is searched first; the full area is searched
+  unless the inner peak is interior and passes the strict ``reacquire`` score, so a mark
+  anywhere within +-``search`` is still found, and a strong match near the prediction is
+  preferred to a farther one.
 - ``"centroid"`` (bright dot marks): the brightest spot in the search area (3x3-smoothed),
   then the intensity centroid of a template-sized window around it, background-subtracted
   (median of the window's border ring) and thresholded at ``centroid_threshold`` of the spot's
@@ -136,7 +140,10 @@ class WindowTracker:
     min_contrast: correlation only, loss when the matched patch's standard deviation falls
     under this fraction of the original template's. coast: frames after a loss during which a
     window's own prediction still counts as trustworthy. centroid_threshold: fraction of the
-    spot's contrast under which pixels do not count in the centroid.
+    spot's contrast under which pixels do not count in the centroid. inner: correlation only,
+    radius (pixels) of a first, cheaper search around the prediction; its match is taken
+    without searching the full area when its peak is interior and scores at least
+    ``reacquire`` (None: always search the full area).
     """
 
     def __init__(
@@ -151,6 +158,7 @@ class WindowTracker:
         min_contrast: float = 0.3,
         coast: int = 5,
         centroid_threshold: float = 0.2,
+        inner: int | None = 8,
     ) -> None:
         if mode not in ("correlation", "centroid"):
             raise ValueError(f"mode must be 'correlation' or 'centroid', not {mode!r}")
@@ -166,6 +174,8 @@ class WindowTracker:
             raise ValueError(f"reacquire ({reacquire}) must be >= min_score ({min_score})")
         if refresh_every < 1 or coast < 0:
             raise ValueError("refresh_every must be >= 1 and coast >= 0 frames")
+        if inner is not None and not 1 <= inner < search:
+            raise ValueError(f"inner must be None or in [1, search), got {inner}")
         if not 0.0 < centroid_threshold < 1.0:
             raise ValueError(f"centroid_threshold must be in (0, 1), got {centroid_threshold}")
         self.template = int(template)
@@ -178,6 +188,7 @@ class WindowTracker:
         self.min_contrast = float(min_contrast)
         self.coast = int(coast)
         self.centroid_threshold = float(centroid_threshold)
+        self.inner = None if inner is None else int(inner)
         self._half = (self.template - 1) / 2.0
         self._windows: dict[str, _Window] = {}
 
@@ -253,7 +264,7 @@ class WindowTracker:
             win.frames_since_good = n
             return Track(win.uv, 0.0, True, win.reason or "no prediction")
         if self.mode == "correlation":
-            m = self._correlate(image, win.template, pred, self.search)
+            m = self._search_correlation(image, win.template, pred)
             if not m.reason and m.contrast < self.min_contrast * win.anchor_std:
                 m = _Match(m.uv, m.score, f"faded (contrast {m.contrast / win.anchor_std:.2f})", m.contrast)
         else:
@@ -318,6 +329,14 @@ class WindowTracker:
         if any(o and c for o, c in zip(on, (cl, ct, cr, cb))):
             return "leaves image"
         return "peak on search border"
+
+    def _search_correlation(self, image, tmpl, centre) -> _Match:
+        """Inner area first; the full +-search area unless the inner peak is interior and strong."""
+        if self.inner is not None:
+            m = self._correlate(image, tmpl, centre, self.inner)
+            if not m.reason and m.score >= self.reacquire:
+                return m
+        return self._correlate(image, tmpl, centre, self.search)
 
     def _correlate(self, image, tmpl, centre, radius) -> _Match:
         reg = self._region(image, centre, radius)
