@@ -5,6 +5,7 @@ right (column), v down (row), in pixels, with pixel centres at integer coordinat
 """
 
 from jamicbot.vision.detect import Association, Dot, associate, detect_dots
+from jamicbot.vision.overlay import draw_overlay
 from jamicbot.vision.quadrant import Canvas, QuadLayout, Region
 from jamicbot.vision.tracker import Track, WindowTracker
 
@@ -18,4 +19,5 @@ __all__ = [
     "WindowTracker",
     "associate",
     "detect_dots",
+    "draw_overlay",
 ]
