@@ -223,3 +223,29 @@ def test_window_set_management_and_bad_input():
         WindowTracker(min_score=0.8, reacquire=0.5)
     with pytest.raises(ValueError, match="image must be"):
         trk.update(np.zeros((4, 4, 2), np.uint8))
+
+
+def test_jump_beyond_the_search_radius_is_lost_not_mistracked():
+    ren = FrameRenderer(W, H, noise=2.0, seed=11)
+    pos = (100.4, 120.2)
+    for mode in ("correlation", "centroid"):
+        trk = WindowTracker(mode=mode)
+        trk.add("m", ren.render([_mark(mode, pos)]), pos)
+        tr = trk.update(ren.render([_mark(mode, (pos[0] + 34.0, pos[1]))]), predictions={"m": pos})["m"]
+        assert tr.lost, mode
+        assert tr.reason == "peak on search border" or "score" in tr.reason
+
+
+def test_inner_first_search_gives_the_same_positions_as_the_full_search():
+    ren = FrameRenderer(W, H, noise=2.0, seed=12)
+    k = np.arange(80)
+    path = np.column_stack([160 + 60 * np.sin(k / 9.0), 120 + 40 * np.cos(k / 7.0)])
+    frames = [ren.render([TexturedMark(tuple(p))]) for p in path]
+    fast, full = WindowTracker(inner=8), WindowTracker(inner=None)
+    fast.add("m", frames[0], path[0])
+    full.add("m", frames[0], path[0])
+    for f in frames[1:]:
+        a, b = fast.update(f)["m"], full.update(f)["m"]
+        assert not a.lost and not b.lost
+        np.testing.assert_allclose(a.uv, b.uv, atol=1e-4)
+        assert a.score == pytest.approx(b.score, abs=1e-4)
