@@ -191,6 +191,9 @@ class WindowTracker:
         self.inner = None if inner is None else int(inner)
         self._half = (self.template - 1) / 2.0
         self._windows: dict[str, _Window] = {}
+        edge = np.zeros((self.template, self.template), bool)
+        edge[[0, -1], :] = edge[:, [0, -1]] = True
+        self._ring = np.flatnonzero(edge)  # flat indices of a window's border ring
 
     # -- window set ---------------------------------------------------------------------
 
@@ -374,7 +377,7 @@ class WindowTracker:
             return _Match((x0 + ix + self._half, y0 + iy + self._half), 0.0, reason)
         reason = self._border_reason(ix, iy, nx, ny, clip)
         win = patch[iy : iy + T, ix : ix + T].astype(np.float32)
-        ring = np.concatenate((win[0], win[-1], win[1:-1, 0], win[1:-1, -1]))
+        ring = win.ravel()[self._ring]
         ring.sort()
         k = ring.size // 2
         bg = 0.5 * (float(ring[k - 1]) + float(ring[k]))
