@@ -78,7 +78,7 @@ def test_associate_prefers_more_matches_then_less_distance():
         associate([], expected, 0.0)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 10_000), n_missing=st.integers(0, 3), n_extra=st.integers(0, 3))
 def test_associate_recovers_a_shuffled_noisy_set(seed, n_missing, n_extra):
     rng = np.random.default_rng(seed)

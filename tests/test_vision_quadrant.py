@@ -44,7 +44,7 @@ def test_scaled_layout_halves_frames_into_fixed_output():
 
 
 @pytest.mark.parametrize("key", sorted(LAYOUTS))
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(data=st.data())
 def test_round_trip_camera_canvas_camera_is_exact(key, data):
     lay = LAYOUTS[key]

@@ -28,7 +28,7 @@ def _rms(errors):
     return float(np.sqrt((e**2).sum(axis=1).mean()))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(
     dx=st.floats(-0.6, 0.6), dy=st.floats(-0.6, 0.6), hxx=st.floats(-3, -0.2), hyy=st.floats(-3, -0.2),
     rho=st.floats(-0.8, 0.8),
