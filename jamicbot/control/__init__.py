@@ -1,0 +1,34 @@
+"""Control: arm kinematics, visual-feedback laws, capture test, end-of-window stow and the
+drop sequence state machine. Pure: numpy in, numbers out."""
+
+from jamicbot.control.capture import CaptureTest
+from jamicbot.control.kinematics import ArmModel, ArmPose, IkResult, JointSpec, MassProperties
+from jamicbot.control.laws import GjmLaw, IkLaw, LawOptions, make_law
+from jamicbot.control.sequence import (
+    DropSequence,
+    IgnoredTrigger,
+    SequenceOptions,
+    State,
+    Transition,
+)
+from jamicbot.control.stow import EndOfWindowRule, StowCommand
+
+__all__ = [
+    "ArmModel",
+    "ArmPose",
+    "CaptureTest",
+    "DropSequence",
+    "EndOfWindowRule",
+    "GjmLaw",
+    "IgnoredTrigger",
+    "IkLaw",
+    "IkResult",
+    "JointSpec",
+    "LawOptions",
+    "MassProperties",
+    "SequenceOptions",
+    "State",
+    "StowCommand",
+    "Transition",
+    "make_law",
+]

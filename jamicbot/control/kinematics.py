@@ -1,0 +1,476 @@
+"""Kinematics and free-floating momentum of the robot's serial arm on its base.
+
+Frames: the base frame is fixed in the base body; joint i's frame at q_i = 0 is placed by
+its origin (xyz, rpy) relative to its parent (the base frame for the first joint, the
+previous joint's frame after), then turned by q_i about its axis. World coordinates follow
+X_world = R0 @ a + r0 for a point a in the base frame, (R0, r0) being the base pose.
+Units: metres, radians, kilograms, seconds. Base twist (v0, w0): velocity of the base-frame
+origin and angular velocity of the base, both in world coordinates.
+
+The free-floating part follows Umetani and Yoshida's generalized Jacobian: with zero
+initial momentum, the tip velocity is J* qd with J* = J_m - J_b H_b^-1 H_bm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from jamicbot.control.rotation import rpy_to_matrix, skew
+
+_EYE3 = np.eye(3)
+
+
+def _vec(value: Any, size: int, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what}: expected {size} finite numbers, got {value!r}")
+    return arr
+
+
+def inertia_matrix(six: Any, what: str = "inertia") -> np.ndarray:
+    """3x3 symmetric inertia from [ixx, iyy, izz, ixy, ixz, iyz] (kg m^2)."""
+    ixx, iyy, izz, ixy, ixz, iyz = _vec(six, 6, what)
+    mat = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    if np.linalg.eigvalsh(mat)[0] < 0.0:
+        raise ValueError(f"{what}: inertia {list(six)} is not positive semi-definite")
+    return mat
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Mass (kg), centre of mass (3,) m and inertia [ixx, iyy, izz, ixy, ixz, iyz] kg m^2
+    about the centre of mass, both in the body's own frame."""
+
+    mass: float
+    com: Sequence[float] = (0.0, 0.0, 0.0)
+    inertia: Sequence[float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One revolute joint and the link it moves.
+
+    axis: unit vector in the joint frame; xyz (m), rpy (rad, R = Rz(y) Ry(p) Rx(r)): the
+    joint frame at q = 0 relative to its parent; limits (lower, upper) rad; rate_limit rad/s;
+    link: mass properties in the joint frame.
+    """
+
+    name: str
+    axis: Sequence[float]
+    xyz: Sequence[float]
+    rpy: Sequence[float] = (0.0, 0.0, 0.0)
+    limits: tuple[float, float] = (-np.pi, np.pi)
+    rate_limit: float = 3.0
+    link: MassProperties = field(default_factory=lambda: MassProperties(0.0))
+
+
+@dataclass(frozen=True)
+class ArmPose:
+    """Joint frames and tip for one q, in the base frame (or the world, see ArmModel.frames).
+
+    R: (n, 3, 3) joint frame rotations; p: (n, 3) joint frame origins; axes: (n, 3) joint
+    axes; tip: (3,) tip position.
+    """
+
+    R: np.ndarray
+    p: np.ndarray
+    axes: np.ndarray
+    tip: np.ndarray
+
+
+@dataclass(frozen=True)
+class IkResult:
+    """Inverse-kinematics answer: q within limits, residual |tip(q) - target| (m),
+    reachable (residual within tolerance) and the iterations used."""
+
+    q: np.ndarray
+    residual: float
+    reachable: bool
+    iterations: int
+
+
+class ArmModel:
+    """Serial revolute arm on a free-floating base: kinematics, IK and momentum maps."""
+
+    def __init__(
+        self,
+        joints: Sequence[JointSpec],
+        tip: Sequence[float],
+        base: MassProperties,
+        stow: Sequence[float] | None = None,
+    ) -> None:
+        if len(joints) == 0:
+            raise ValueError("arm.joints: at least one joint is needed")
+        n = len(joints)
+        self.n = n
+        self.names = tuple(j.name for j in joints)
+        if len(set(self.names)) != n:
+            raise ValueError(f"arm.joints: joint names must be unique, got {self.names}")
+        axes = np.empty((n, 3))
+        xyz = np.empty((n, 3))
+        rot0 = np.empty((n, 3, 3))
+        lower = np.empty(n)
+        upper = np.empty(n)
+        rate = np.empty(n)
+        link_mass = np.empty(n)
+        link_com = np.empty((n, 3))
+        link_inertia = np.empty((n, 3, 3))
+        for i, j in enumerate(joints):
+            where = f"arm.joints[{i}]"
+            axis = _vec(j.axis, 3, f"{where}.axis")
+            norm = float(np.linalg.norm(axis))
+            if abs(norm - 1.0) > 1e-6:
+                raise ValueError(f"{where}.axis: must be a unit vector, |axis| = {norm:.6g}")
+            axes[i] = axis / norm
+            xyz[i] = _vec(j.xyz, 3, f"{where}.origin.xyz")
+            rot0[i] = rpy_to_matrix(_vec(j.rpy, 3, f"{where}.origin.rpy"))
+            lo, hi = (float(v) for v in j.limits)
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"{where}.limits: need finite lower < upper, got ({lo}, {hi})")
+            lower[i], upper[i] = lo, hi
+            rate[i] = float(j.rate_limit)
+            if not (np.isfinite(rate[i]) and rate[i] > 0.0):
+                raise ValueError(f"{where}.rate_limit: must be > 0 rad/s, got {j.rate_limit}")
+            link_mass[i] = float(j.link.mass)
+            if not (np.isfinite(link_mass[i]) and link_mass[i] >= 0.0):
+                raise ValueError(f"{where}.link.mass: must be >= 0 kg, got {j.link.mass}")
+            link_com[i] = _vec(j.link.com, 3, f"{where}.link.com")
+            link_inertia[i] = inertia_matrix(j.link.inertia, f"{where}.link.inertia")
+        self.base_mass = float(base.mass)
+        if not (np.isfinite(self.base_mass) and self.base_mass > 0.0):
+            raise ValueError(f"base.mass: must be > 0 kg, got {base.mass}")
+        self.base_com = _vec(base.com, 3, "base.com")
+        self.base_inertia = inertia_matrix(base.inertia, "base.inertia")
+        if np.linalg.eigvalsh(self.base_inertia)[0] <= 0.0:
+            raise ValueError("base.inertia: must be positive definite (a real rigid body)")
+        self.tip_offset = _vec(tip, 3, "arm.tip")
+        self.axes = axes
+        self.xyz = xyz
+        self.origin_rotations = rot0
+        self.lower = lower
+        self.upper = upper
+        self.rate_limits = rate
+        self.link_mass = link_mass
+        self.link_com = link_com
+        self.link_inertia = link_inertia
+        self.total_mass = self.base_mass + float(link_mass.sum())
+        # Subtree masses M_j = sum_{k >= j} m_k (links only).
+        self._subtree_mass = np.cumsum(link_mass[::-1])[::-1].copy()
+        # Local rotation of joint i at angle q: A + sin(q) B + (1 - cos(q)) C (Rodrigues).
+        ks = np.array([skew(a) for a in axes])
+        self._A = rot0
+        self._B = rot0 @ ks
+        self._C = rot0 @ ks @ ks
+        if stow is None:
+            stow = np.clip(np.zeros(n), lower, upper)
+        self.stow = _vec(stow, n, "arm.stow")
+        if np.any(self.stow < lower) or np.any(self.stow > upper):
+            raise ValueError(
+                f"arm.stow: {self.stow.tolist()} lies outside the joint limits "
+                f"{list(zip(lower.tolist(), upper.tolist()))}"
+            )
+
+    @classmethod
+    def from_rig(cls, arm: Any, base: Any) -> "ArmModel":
+        """Build from the rig file's arm and base sections (read by attribute, see module doc)."""
+        joints = [
+            JointSpec(
+                name=str(j.name),
+                axis=tuple(j.axis),
+                xyz=tuple(j.origin.xyz),
+                rpy=tuple(j.origin.rpy),
+                limits=(float(j.limits[0]), float(j.limits[1])),
+                rate_limit=float(j.rate_limit),
+                link=MassProperties(float(j.link.mass), tuple(j.link.com), tuple(j.link.inertia)),
+            )
+            for j in arm.joints
+        ]
+        base_mp = MassProperties(float(base.mass), tuple(base.com), tuple(base.inertia))
+        stow = getattr(arm, "stow", None)
+        return cls(joints, tuple(arm.tip), base_mp, None if stow is None else tuple(stow))
+
+    # ------------------------------------------------------------------ kinematics
+
+    def _q(self, q: Any) -> np.ndarray:
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self.n,):
+            raise ValueError(f"q: expected shape ({self.n},), got {arr.shape}")
+        return arr
+
+    def clamp(self, q: Any) -> np.ndarray:
+        """q clipped into the joint limits (rad)."""
+        return np.minimum(np.maximum(self._q(q), self.lower), self.upper)
+
+    def within_limits(self, q: Any, tol: float = 0.0) -> bool:
+        qa = self._q(q)
+        return bool(np.all(qa >= self.lower - tol) and np.all(qa <= self.upper + tol))
+
+    def forward(self, q: Any) -> ArmPose:
+        """Joint frames and tip in the base frame for joint angles q (rad)."""
+        qa = self._q(q)
+        s = np.sin(qa)[:, None, None]
+        c = (1.0 - np.cos(qa))[:, None, None]
+        local = self._A + s * self._B + c * self._C
+        R = np.empty((self.n, 3, 3))
+        p = np.empty((self.n, 3))
+        r_prev = _EYE3
+        p_prev = np.zeros(3)
+        for i in range(self.n):
+            p_prev = p_prev + r_prev @ self.xyz[i]
+            r_prev = r_prev @ local[i]
+            R[i] = r_prev
+            p[i] = p_prev
+        axes = (R @ self.axes[:, :, None])[:, :, 0]
+        tip = p_prev + r_prev @ self.tip_offset
+        return ArmPose(R, p, axes, tip)
+
+    def frames(self, q: Any, R0: Any = None, r0: Any = None) -> ArmPose:
+        """Joint frames and tip in the world for base pose (R0, r0); base frame if omitted."""
+        pose = self.forward(q)
+        if R0 is None and r0 is None:
+            return pose
+        R0a, r0a = _pose(R0, r0)
+        return ArmPose(
+            R0a @ pose.R, pose.p @ R0a.T + r0a, pose.axes @ R0a.T, R0a @ pose.tip + r0a
+        )
+
+    def tip_position(self, q: Any, R0: Any = None, r0: Any = None) -> np.ndarray:
+        """Tip position (3,) m in the base frame, or in the world given the base pose."""
+        tip = self.forward(q).tip
+        if R0 is None and r0 is None:
+            return tip
+        R0a, r0a = _pose(R0, r0)
+        return R0a @ tip + r0a
+
+    @staticmethod
+    def _tip_jacobian(pose: ArmPose) -> np.ndarray:
+        return _cross_rows(pose.axes, pose.tip - pose.p).T
+
+    def jacobian(self, q: Any) -> np.ndarray:
+        """Geometric Jacobian (3, n) of the tip position in the base frame (m/rad)."""
+        return self._tip_jacobian(self.forward(q))
+
+    def solve_ik(
+        self,
+        target: Any,
+        q0: Any,
+        *,
+        max_iter: int = 50,
+        tol: float = 1e-7,
+        reach_tol: float = 1e-4,
+        damping: float = 1e-3,
+    ) -> IkResult:
+        """Damped-least-squares IK of the tip position within the joint limits.
+
+        target: (3,) m in the base frame; q0: warm start (rad, clamped first). Levenberg-
+        Marquardt steps dq = J^T (J J^T + lam^2 I)^-1 e, with lam (m) starting at `damping`
+        and adapted (halved after a step that lowers the error, quadrupled after one that
+        does not); joints at a limit that the step would push outward are frozen and the
+        step is solved again on the others, then q is projected onto the limits. Stops when
+        the residual is below `tol` (m) or after `max_iter` iterations; `reachable` reports
+        residual <= reach_tol (m).
+        """
+        tgt = _vec(target, 3, "target")
+        if max_iter < 0:
+            raise ValueError(f"max_iter: must be >= 0, got {max_iter}")
+        q = self.clamp(q0)
+        pose = self.forward(q)
+        err = tgt - pose.tip
+        err2 = float(err @ err)
+        lam2 = damping * damping
+        lam2_min = 1e-12
+        it = 0
+        while it < max_iter and err2 > tol * tol:
+            it += 1
+            dq = dls_step_within_limits(
+                self._tip_jacobian(pose), err, lam2, q, self.lower, self.upper
+            )
+            q_new = np.minimum(np.maximum(q + dq, self.lower), self.upper)
+            pose_new = self.forward(q_new)
+            err_new = tgt - pose_new.tip
+            err2_new = float(err_new @ err_new)
+            if err2_new < err2:
+                q, pose, err, err2 = q_new, pose_new, err_new, err2_new
+                lam2 = max(lam2 * 0.25, lam2_min)
+            else:
+                lam2 = lam2 * 16.0 + lam2_min
+                if lam2 > 1e4:
+                    break
+        residual = float(np.sqrt(err2))
+        return IkResult(q, residual, residual <= reach_tol, it)
+
+    # ------------------------------------------------------------------ mass properties
+
+    def _bodies(self, pose: ArmPose) -> tuple[np.ndarray, np.ndarray]:
+        """Link com positions (n, 3) and inertias (n, 3, 3) in the base frame."""
+        com = pose.p + (pose.R @ self.link_com[:, :, None])[:, :, 0]
+        inertia = pose.R @ self.link_inertia @ np.transpose(pose.R, (0, 2, 1))
+        return com, inertia
+
+    def body_poses(
+        self, q: Any, R0: Any = None, r0: Any = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rotations (n+1, 3, 3), com positions (n+1, 3) and masses (n+1,) of the base (row 0)
+        and the links, in the world for base pose (R0, r0) (base frame if omitted)."""
+        pose = self.forward(q)
+        R0a, r0a = _pose(R0, r0)
+        rot = np.concatenate([R0a[None], R0a @ pose.R])
+        com_b, _ = self._bodies(pose)
+        coms = np.vstack([self.base_com, com_b]) @ R0a.T + r0a
+        masses = np.concatenate([[self.base_mass], self.link_mass])
+        return rot, coms, masses
+
+    def centre_of_mass(self, q: Any, R0: Any = None, r0: Any = None) -> np.ndarray:
+        """System (base + links) centre of mass (3,) m, in the world given the base pose."""
+        com_b, _ = self._bodies(self.forward(q))
+        c = (self.base_mass * self.base_com + self.link_mass @ com_b) / self.total_mass
+        if R0 is None and r0 is None:
+            return c
+        R0a, r0a = _pose(R0, r0)
+        return R0a @ c + r0a
+
+    def _momentum_terms(self, pose: ArmPose) -> dict[str, np.ndarray]:
+        """Momentum maps in the base frame about the base-frame origin (see momentum_matrices)."""
+        com, inertia = self._bodies(pose)
+        m = self.link_mass
+        z = pose.axes
+        # Subtree sums over k >= j (links only).
+        mr = m[:, None] * com
+        s_sub = np.cumsum(mr[::-1], axis=0)[::-1]
+        # Inertia of each link about the base-frame origin: I_k + m_k (|r|^2 I - r r^T).
+        rr = np.einsum("ki,kj->kij", com, com)
+        r2 = np.einsum("ki,ki->k", com, com)
+        phi_k = inertia + m[:, None, None] * (r2[:, None, None] * _EYE3 - rr)
+        phi_sub = np.cumsum(phi_k[::-1], axis=0)[::-1]
+        # Linear momentum per unit joint rate: z_j x (S_j - M_j p_j).
+        j_tw = _cross_rows(z, s_sub - self._subtree_mass[:, None] * pose.p).T
+        # Angular momentum about the origin per unit joint rate: Phi_j z_j - S_j x (z_j x p_j).
+        h_wq = ((phi_sub @ z[:, :, None])[:, :, 0] - _cross_rows(s_sub, _cross_rows(z, pose.p))).T
+        c0 = self.base_com
+        phi_base = self.base_inertia + self.base_mass * (float(c0 @ c0) * _EYE3 - np.outer(c0, c0))
+        phi_all = phi_sub[0] + phi_base
+        mc = self.base_mass * c0 + s_sub[0]
+        return {"j_tw": j_tw, "h_wq": h_wq, "phi": phi_all, "mc": mc}
+
+    def momentum_matrices(self, q: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(H_b (6, 6), H_bm (6, n)) in the base frame, reference point the base-frame origin:
+        [P; L] = H_b [v0; w0] + H_bm qd, P linear momentum (kg m/s), L angular momentum about
+        the base-frame origin (kg m^2/s)."""
+        t = self._momentum_terms(self.forward(q))
+        hb = np.zeros((6, 6))
+        hb[:3, :3] = self.total_mass * _EYE3
+        hb[:3, 3:] = -skew(t["mc"])
+        hb[3:, :3] = skew(t["mc"])
+        hb[3:, 3:] = t["phi"]
+        return hb, np.vstack([t["j_tw"], t["h_wq"]])
+
+    def _reaction_maps(self, pose: ArmPose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Base-frame maps from qd to base (v0, w0) at zero momentum, and the system com."""
+        t = self._momentum_terms(pose)
+        c = t["mc"] / self.total_mass
+        # Zero momentum: v0 = -w0 x c - J_Tw qd / M and I_c w0 = -(H_wq - c x J_Tw) qd,
+        # I_c the system inertia about its com.
+        i_c = t["phi"] - self.total_mass * (float(c @ c) * _EYE3 - np.outer(c, c))
+        h_c = t["h_wq"] - skew(c) @ t["j_tw"]
+        w_map = -np.linalg.solve(i_c, h_c)
+        v_map = skew(c) @ w_map - t["j_tw"] / self.total_mass
+        return v_map, w_map, c
+
+    def base_reaction(self, q: Any, qd: Any, R0: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """Base twist (v0, w0) (m/s, rad/s) induced by joint rates qd (rad/s) at zero total
+        momentum; world coordinates for base rotation R0 (base frame if omitted)."""
+        v_map, w_map, _ = self._reaction_maps(self.forward(q))
+        qda = self._q(qd)
+        v0, w0 = v_map @ qda, w_map @ qda
+        if R0 is None:
+            return v0, w0
+        R0a = _rotation(R0)
+        return R0a @ v0, R0a @ w0
+
+    def tip_and_generalized_jacobian(self, q: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position (3,) and generalized Jacobian J* (3, n), both in the base frame,
+        from one forward pass (see generalized_jacobian)."""
+        pose = self.forward(q)
+        v_map, w_map, _ = self._reaction_maps(pose)
+        # Tip velocity v0 + w0 x tip + J_m qd with the zero-momentum base twist.
+        return pose.tip, self._tip_jacobian(pose) + v_map - skew(pose.tip) @ w_map
+
+    def generalized_jacobian(self, q: Any, R0: Any = None) -> np.ndarray:
+        """Generalized Jacobian J* (3, n): world tip velocity per joint rate at zero momentum,
+        J* = J_m - J_b H_b^-1 H_bm; in the world for base rotation R0 (base frame if omitted)."""
+        jac = self.tip_and_generalized_jacobian(q)[1]
+        return jac if R0 is None else _rotation(R0) @ jac
+
+    def _momentum_base(
+        self, q: Any, qd: Any, base_twist: Any, R0: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        R0a = _rotation(R0)
+        v0, w0 = (np.asarray(v, dtype=float) for v in base_twist)
+        hb, hbm = self.momentum_matrices(q)
+        mom = hb @ np.concatenate([R0a.T @ _vec(v0, 3, "v0"), R0a.T @ _vec(w0, 3, "w0")])
+        mom = mom + hbm @ self._q(qd)
+        return R0a, R0a @ mom[:3], R0a @ mom[3:]
+
+    def linear_momentum(self, q: Any, qd: Any, base_twist: Any, R0: Any = None) -> np.ndarray:
+        """Total linear momentum (3,) kg m/s in the world; base_twist = (v0, w0) in the world."""
+        return self._momentum_base(q, qd, base_twist, R0)[1]
+
+    def angular_momentum(
+        self, q: Any, qd: Any, base_twist: Any, R0: Any = None, r0: Any = None, about: Any = None
+    ) -> np.ndarray:
+        """Total angular momentum (3,) kg m^2/s in the world, about the world point `about`
+        (the system centre of mass if omitted); base_twist = (v0, w0) in the world."""
+        R0a, p_lin, l_origin = self._momentum_base(q, qd, base_twist, R0)
+        r0a = np.zeros(3) if r0 is None else _vec(r0, 3, "r0")
+        point = self.centre_of_mass(q, R0a, r0a) if about is None else _vec(about, 3, "about")
+        # L_about = L_r0 + (r0 - about) x P
+        return l_origin + np.cross(r0a - point, p_lin)
+
+
+def dls_step_within_limits(
+    jac: np.ndarray,
+    err: np.ndarray,
+    lam2: float,
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> np.ndarray:
+    """Damped least-squares step dq = J^T (J J^T + lam2 I)^-1 err (jac (m, n), err (m,)),
+    with the joints that sit at a limit and would be pushed outward frozen (their columns
+    removed and the step solved again on the others)."""
+    free = np.ones(jac.shape[1], dtype=bool)
+    eye = np.eye(jac.shape[0])
+    dq = np.zeros(jac.shape[1])
+    for _ in range(jac.shape[1]):
+        jf = jac * free
+        dq = jf.T @ np.linalg.solve(jf @ jf.T + lam2 * eye, err)
+        push_out = free & (((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0)))
+        if not push_out.any():
+            break
+        free &= ~push_out
+    return dq
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two (n, 3) arrays (faster than np.cross for small n)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _rotation(R0: Any) -> np.ndarray:
+    if R0 is None:
+        return _EYE3
+    arr = np.asarray(R0, dtype=float)
+    if arr.shape != (3, 3):
+        raise ValueError(f"R0: expected a 3x3 rotation, got shape {arr.shape}")
+    return arr
+
+
+def _pose(R0: Any, r0: Any) -> tuple[np.ndarray, np.ndarray]:
+    return _rotation(R0), (np.zeros(3) if r0 is None else _vec(r0, 3, "r0"))

@@ -1,0 +1,303 @@
+"""The drop sequence state machine: events and times in, state and actions out (pure).
+
+    idle --arm--> armed --drop_start--> drop_start --(release_delay_s)--> release
+    release --holder_released--> capture      (or after release_timeout_s: capture when the
+                                                confirm is not required, aborted when it is)
+    capture --captured--> captured | --window ran out--> timeout | --base lost--> lost
+    any non-terminal state --abort--> aborted;  armed --(arm_timeout_s)--> aborted
+    captured | timeout | lost | aborted --(safe_delay_s, next tick)--> safe
+
+Times are seconds on the loop's clock; the window starts at drop-start. Inputs are method
+calls; a trigger that does not fit the current state (bounced, repeated, out of order, time
+going backwards, after the end) changes nothing and is kept in `ignored` with a reason.
+Every state change is kept in `transitions`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from jamicbot.control.stow import EndOfWindowRule
+
+
+class State(str, enum.Enum):
+    IDLE = "idle"
+    ARMED = "armed"
+    DROP_START = "drop_start"
+    RELEASE = "release"
+    CAPTURE = "capture"
+    CAPTURED = "captured"
+    TIMEOUT = "timeout"
+    LOST = "lost"
+    ABORTED = "aborted"
+    SAFE = "safe"
+
+
+OUTCOMES = (State.CAPTURED, State.TIMEOUT, State.LOST, State.ABORTED)
+
+
+@dataclass(frozen=True)
+class Transition:
+    """State change at time t (s) from from_state to to_state, and why."""
+
+    t: float
+    from_state: State
+    to_state: State
+    reason: str
+
+
+@dataclass(frozen=True)
+class IgnoredTrigger:
+    """A trigger at time t (s) that changed nothing, the state it met, and why."""
+
+    t: float
+    trigger: str
+    state: State
+    reason: str
+
+
+@dataclass(frozen=True)
+class SequenceOptions:
+    """Timing of the drop sequence (seconds).
+
+    arm_timeout_s: armed this long without drop-start ends in aborted; release_delay_s:
+    drop-start to holder command; release_timeout_s: wait for the holder-release input;
+    require_release_confirm: without the confirm, abort (True) or go on to capture (False);
+    window_s: microgravity window from drop-start; stow_margin_s: capture stops and the arm
+    stows this long before the window ends; after_stow: "hold" or "torque_off";
+    lost_timeout_s: base untracked this long (from release on) ends in lost; safe_delay_s:
+    time in a terminal outcome before safe.
+    """
+
+    arm_timeout_s: float = 600.0
+    release_delay_s: float = 0.0
+    release_timeout_s: float = 0.5
+    require_release_confirm: bool = True
+    window_s: float = 10.0
+    stow_margin_s: float = 1.5
+    after_stow: str = "hold"
+    lost_timeout_s: float = 0.5
+    safe_delay_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("arm_timeout_s", "release_delay_s", "release_timeout_s",
+                     "lost_timeout_s", "safe_delay_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"sequence options: {name} = {value!r} must be >= 0 s")
+        # window_s, stow_margin_s and after_stow are checked by the rule.
+        EndOfWindowRule(self.window_s, self.stow_margin_s, self.after_stow)
+
+
+class DropSequence:
+    """The drop sequence. Read `state`, `commands_enabled`, `should_release_holder` (true
+    exactly once, on the first read after the holder was commanded), `should_stow`,
+    `terminal`, `outcome` after each input."""
+
+    def __init__(self, options: SequenceOptions | None = None) -> None:
+        self.options = options or SequenceOptions()
+        o = self.options
+        self.window_rule = EndOfWindowRule(o.window_s, o.stow_margin_s, o.after_stow)
+        self.state = State.IDLE
+        self.transitions: list[Transition] = []
+        self.ignored: list[IgnoredTrigger] = []
+        self.outcome_state: State | None = None
+        self.t_armed: float | None = None
+        self.t_drop: float | None = None
+        self.t_release: float | None = None
+        self.t_capture_start: float | None = None
+        self.t_outcome: float | None = None
+        self.release_commanded = False
+        self._release_edge = False
+        self._lost_since: float | None = None
+        self._t_last: float | None = None
+
+    # ------------------------------------------------------------------ actions
+
+    @property
+    def commands_enabled(self) -> bool:
+        """Control-law outputs may go to the arm (capture state only)."""
+        return self.state is State.CAPTURE
+
+    @property
+    def should_release_holder(self) -> bool:
+        """True exactly once: on the first read after the holder was commanded."""
+        edge, self._release_edge = self._release_edge, False
+        return edge
+
+    @property
+    def terminal(self) -> bool:
+        """An outcome has been reached (a terminal state, or safe after it)."""
+        return self.outcome_state is not None
+
+    @property
+    def outcome(self) -> str | None:
+        """"captured", "timeout", "lost" or "aborted" once terminal, else None."""
+        return None if self.outcome_state is None else self.outcome_state.value
+
+    @property
+    def should_stow(self) -> bool:
+        """Stow the arm: after timeout, lost or aborted at once; after captured when the
+        window's stow time has come (the captured pose is held until then)."""
+        if self.outcome_state is None:
+            return False
+        if self.outcome_state is not State.CAPTURED:
+            return True
+        t_in = self.window_time(self._t_last)
+        return t_in is not None and self.window_rule.should_stow(t_in)
+
+    @property
+    def capture_time_s(self) -> float | None:
+        """Seconds from drop-start to captured, if captured."""
+        if self.outcome_state is State.CAPTURED and self.t_drop is not None:
+            return self.t_outcome - self.t_drop  # type: ignore[operator]
+        return None
+
+    def window_time(self, t: float | None) -> float | None:
+        """Seconds into the window (since drop-start) at time t, None before drop-start."""
+        if t is None or self.t_drop is None:
+            return None
+        return t - self.t_drop
+
+    # ------------------------------------------------------------------ inputs
+
+    def arm(self, t: float) -> bool:
+        """Operator arms the sequence (robot held, tracking running). Returns accepted."""
+        if not self._time_ok("arm", t):
+            return False
+        if self.state is not State.IDLE:
+            return self._ignore("arm", t, "already armed" if self.state is State.ARMED
+                                else f"arm only from idle, not {self.state.value}")
+        self.t_armed = t
+        self._go(t, State.ARMED, "armed by operator")
+        return True
+
+    def drop_start(self, t: float) -> bool:
+        """The capsule's drop-start signal. Returns accepted."""
+        if not self._time_ok("drop_start", t):
+            return False
+        if self.state is State.IDLE:
+            return self._ignore("drop_start", t, "drop_start before arm")
+        if self.state is not State.ARMED:
+            return self._ignore("drop_start", t, self._late_reason("drop_start"))
+        self.t_drop = t
+        self._go(t, State.DROP_START, "drop_start signal")
+        if self.options.release_delay_s == 0.0:
+            self._command_release(t)
+        return True
+
+    def holder_released(self, t: float) -> bool:
+        """The holder-release input confirms the holder let go. Returns accepted."""
+        if not self._time_ok("holder_released", t):
+            return False
+        if self.state in (State.IDLE, State.ARMED):
+            return self._ignore("holder_released", t, "holder_released before drop_start")
+        if self.state is State.DROP_START:
+            return self._ignore("holder_released", t,
+                                "holder_released before the holder was commanded")
+        if self.state is not State.RELEASE:
+            return self._ignore("holder_released", t, self._late_reason("holder_released"))
+        self._start_capture(t, "holder release confirmed")
+        return True
+
+    def abort(self, t: float, reason: str) -> bool:
+        """Operator abort or a fault, with its reason. Returns accepted."""
+        if not self._time_ok("abort", t):
+            return False
+        if self.terminal:
+            return self._ignore("abort", t, f"sequence already ended ({self.outcome})")
+        self._finish(t, State.ABORTED, f"abort: {reason}")
+        return True
+
+    def tick(self, t: float, base_tracked: bool, captured: bool) -> State:
+        """One loop frame at time t: base tracked this frame, capture test passed. Runs the
+        timeouts; returns the state after it."""
+        if not self._time_ok("tick", t):
+            return self.state
+        o = self.options
+        s = self.state
+        if s in (State.RELEASE, State.CAPTURE):
+            if base_tracked:
+                self._lost_since = None
+            elif self._lost_since is None:
+                self._lost_since = t
+        if s is State.ARMED:
+            if t - self.t_armed >= o.arm_timeout_s:  # type: ignore[operator]
+                self._finish(t, State.ABORTED,
+                             f"arm timeout: drop_start did not come within {o.arm_timeout_s:g} s")
+        elif s is State.DROP_START:
+            if t - self.t_drop >= o.release_delay_s:  # type: ignore[operator]
+                self._command_release(t)
+        elif s is State.RELEASE:
+            if not self._end_of_window_or_lost(t):
+                if t - self.t_release >= o.release_timeout_s:  # type: ignore[operator]
+                    wait = f"holder release not confirmed within {o.release_timeout_s:g} s"
+                    if o.require_release_confirm:
+                        self._finish(t, State.ABORTED, wait)
+                    else:
+                        self._start_capture(t, wait + " (confirm not required)")
+        elif s is State.CAPTURE:
+            if captured:
+                self._finish(t, State.CAPTURED, "capture test passed")
+            else:
+                self._end_of_window_or_lost(t)
+        elif s in OUTCOMES:
+            if t - self.t_outcome >= o.safe_delay_s:  # type: ignore[operator]
+                self._go(t, State.SAFE, f"outcome {self.outcome}: sequence over")
+        return self.state
+
+    # ------------------------------------------------------------------ internals
+
+    def _end_of_window_or_lost(self, t: float) -> bool:
+        o = self.options
+        if self._lost_since is not None and t - self._lost_since >= o.lost_timeout_s:
+            self._finish(t, State.LOST,
+                         f"base not tracked for {t - self._lost_since:.3f} s "
+                         f"(limit {o.lost_timeout_s:g} s)")
+            return True
+        t_in = t - self.t_drop  # type: ignore[operator]
+        if self.window_rule.should_stow(t_in):
+            self._finish(t, State.TIMEOUT,
+                         f"window ran out: {t_in:.3f} s after drop_start "
+                         f"(capture deadline {self.window_rule.stow_at_s:g} s)")
+            return True
+        return False
+
+    def _command_release(self, t: float) -> None:
+        self.t_release = t
+        self.release_commanded = True
+        self._release_edge = True
+        self._go(t, State.RELEASE, "holder commanded to release")
+
+    def _start_capture(self, t: float, reason: str) -> None:
+        self.t_capture_start = t
+        self._go(t, State.CAPTURE, reason)
+
+    def _finish(self, t: float, outcome: State, reason: str) -> None:
+        self.outcome_state = outcome
+        self.t_outcome = t
+        self._go(t, outcome, reason)
+
+    def _go(self, t: float, to: State, reason: str) -> None:
+        self.transitions.append(Transition(t, self.state, to, reason))
+        self.state = to
+
+    def _late_reason(self, trigger: str) -> str:
+        if self.terminal:
+            return f"{trigger} after the sequence ended ({self.outcome})"
+        return f"repeated {trigger} (state {self.state.value})"
+
+    def _ignore(self, trigger: str, t: float, reason: str) -> bool:
+        self.ignored.append(IgnoredTrigger(t, trigger, self.state, reason))
+        return False
+
+    def _time_ok(self, trigger: str, t: float) -> bool:
+        t = float(t)
+        if not math.isfinite(t):
+            return self._ignore(trigger, t, "time is not finite")
+        if self._t_last is not None and t < self._t_last:
+            return self._ignore(trigger, t, f"time went backwards ({t:g} < {self._t_last:g} s)")
+        self._t_last = t
+        return True
