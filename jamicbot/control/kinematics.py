@@ -253,6 +253,15 @@ class ArmModel:
         """Geometric Jacobian (3, n) of the tip position in the base frame (m/rad)."""
         return self._tip_jacobian(self.forward(q))
 
+    @property
+    def ik_seeds(self) -> np.ndarray:
+        """Restart points for IK (k, n) rad: the centre of the limits and the 2^n corners of
+        the box half-way between the centre and the limits (one per elbow/shoulder branch)."""
+        centre = (self.lower + self.upper) / 2.0
+        quarter = (self.upper - self.lower) / 4.0
+        signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * self.n, indexing="ij")).reshape(self.n, -1).T
+        return np.vstack([centre, centre + signs * quarter])
+
     def solve_ik(
         self,
         target: Any,
@@ -262,6 +271,7 @@ class ArmModel:
         tol: float = 1e-7,
         reach_tol: float = 1e-4,
         damping: float = 1e-3,
+        seeds: Any = (),
     ) -> IkResult:
         """Damped-least-squares IK of the tip position within the joint limits.
 
@@ -271,12 +281,28 @@ class ArmModel:
         does not); joints at a limit that the step would push outward are frozen and the
         step is solved again on the others, then q is projected onto the limits. Stops when
         the residual is below `tol` (m) or after `max_iter` iterations; `reachable` reports
-        residual <= reach_tol (m).
+        residual <= reach_tol (m). When the warm start ends above `tol` (a local minimum at
+        a limit, say), each of `seeds` (k, n) is tried in turn (e.g. `ik_seeds`) until one
+        converges; the answer with the smallest residual is returned, iterations summed.
         """
         tgt = _vec(target, 3, "target")
         if max_iter < 0:
             raise ValueError(f"max_iter: must be >= 0, got {max_iter}")
-        q = self.clamp(q0)
+        best = self._solve_from(tgt, self.clamp(q0), max_iter, tol, reach_tol, damping)
+        total = best.iterations
+        for seed in seeds:
+            if best.residual <= tol:
+                break
+            res = self._solve_from(tgt, self.clamp(seed), max_iter, tol, reach_tol, damping)
+            total += res.iterations
+            if res.residual < best.residual:
+                best = res
+        return IkResult(best.q, best.residual, best.reachable, total)
+
+    def _solve_from(
+        self, tgt: np.ndarray, q: np.ndarray, max_iter: int, tol: float, reach_tol: float,
+        damping: float,
+    ) -> IkResult:
         pose = self.forward(q)
         err = tgt - pose.tip
         err2 = float(err @ err)
