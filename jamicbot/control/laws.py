@@ -118,7 +118,10 @@ class IkLaw(_Law):
     """The paper's law: target into the measured base frame, IK every frame, rate limit.
 
     a = R0^T (p - r0); q_ik = IK(a) warm-started from the previous frame's solution;
-    q_des = clamp(q + clip(q_ik - q, -rate dt, rate dt)). `last_ik` holds the IK answer.
+    q_des = clamp(q + clip(q_ik - q, -rate dt, rate dt)). When the warm start does not
+    converge (a joint-limit local minimum on the wrong elbow branch, say), one of the arm's
+    IK seeds is tried per frame, in turn, and taken if it halves the residual. `last_ik`
+    holds the IK answer.
     """
 
     name = "ik"
@@ -126,17 +129,21 @@ class IkLaw(_Law):
     def __init__(self, arm: ArmModel, options: LawOptions | None = None) -> None:
         super().__init__(arm, options)
         self.last_ik: IkResult | None = None
+        self._seeds = arm.ik_seeds
+        self._next_seed = 0
 
     def step(self, q: Any, base_pose: Any, target_world: Any, dt: float) -> np.ndarray:
         qa, R0, r0, aim, dt = self._inputs(q, base_pose, target_world, dt)
         opts = self.options
-        res = self.arm.solve_ik(
-            R0.T @ (aim - r0),
-            self._q,
-            max_iter=opts.ik_iterations,
-            tol=opts.ik_tol,
-            damping=opts.damping,
-        )
+        target_base = R0.T @ (aim - r0)
+        kw = {"max_iter": opts.ik_iterations, "tol": opts.ik_tol, "damping": opts.damping}
+        res = self.arm.solve_ik(target_base, self._q, **kw)
+        if res.residual > opts.ik_tol:
+            seed = self._seeds[self._next_seed % len(self._seeds)]
+            self._next_seed += 1
+            alt = self.arm.solve_ik(target_base, seed, **kw)
+            if alt.residual < 0.5 * res.residual:
+                res = alt
         self._q = res.q
         self.last_ik = res
         return self.arm.clamp(rate_limit(qa, res.q, self.arm.rate_limits, dt))
