@@ -19,6 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from jamicbot.control.rotation import rpy_to_matrix, skew
+from jamicbot.control.smallmath import chain, dls_step, tip_jacobian_columns
 
 _EYE3 = np.eye(3)
 
@@ -67,7 +68,7 @@ class JointSpec:
     link: MassProperties = field(default_factory=lambda: MassProperties(0.0))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ArmPose:
     """Joint frames and tip for one q, in the base frame (or the world, see ArmModel.frames).
 
@@ -139,6 +140,7 @@ class ArmModel:
                 raise ValueError(f"{where}.link.mass: must be >= 0 kg, got {j.link.mass}")
             link_com[i] = _vec(j.link.com, 3, f"{where}.link.com")
             link_inertia[i] = inertia_matrix(j.link.inertia, f"{where}.link.inertia")
+        self.tip_offset = _vec(tip, 3, "arm.tip")
         self.base_mass = float(base.mass)
         if not (np.isfinite(self.base_mass) and self.base_mass > 0.0):
             raise ValueError(f"base.mass: must be > 0 kg, got {base.mass}")
@@ -146,7 +148,6 @@ class ArmModel:
         self.base_inertia = inertia_matrix(base.inertia, "base.inertia")
         if np.linalg.eigvalsh(self.base_inertia)[0] <= 0.0:
             raise ValueError("base.inertia: must be positive definite (a real rigid body)")
-        self.tip_offset = _vec(tip, 3, "arm.tip")
         self.axes = axes
         self.xyz = xyz
         self.origin_rotations = rot0
@@ -159,11 +160,26 @@ class ArmModel:
         self.total_mass = self.base_mass + float(link_mass.sum())
         # Subtree masses M_j = sum_{k >= j} m_k (links only).
         self._subtree_mass = np.cumsum(link_mass[::-1])[::-1].copy()
-        # Local rotation of joint i at angle q: A + sin(q) B + (1 - cos(q)) C (Rodrigues).
+        self._com_col = link_com[:, :, None].copy()
+        # Local rotation of joint i at angle q by Rodrigues' formula after the origin
+        # rotation: R_o (I + sin q K + (1 - cos q) K^2) = (R_o + R_o K^2) + sin q R_o K
+        # - cos q R_o K^2, K = skew(axis); kept as float tuples for smallmath.chain.
         ks = np.array([skew(a) for a in axes])
-        self._A = rot0
-        self._B = rot0 @ ks
-        self._C = rot0 @ ks @ ks
+        rk, rkk = rot0 @ ks, rot0 @ ks @ ks
+        self._chain_args = (
+            [tuple(m) for m in (rot0 + rkk).reshape(n, 9).tolist()],
+            [tuple(m) for m in rk.reshape(n, 9).tolist()],
+            [tuple(m) for m in (-rkk).reshape(n, 9).tolist()],
+            [tuple(v) for v in xyz.tolist()],
+            [tuple(v) for v in axes.tolist()],
+            tuple(self.tip_offset.tolist()),
+        )
+        # Bodies stacked base first (row 0) then links, for the mass sums.
+        self._masses = np.concatenate([[self.base_mass], link_mass])
+        # _subtree[j, k] = 1 for k >= j: sums over the links a joint carries.
+        self._subtree = np.triu(np.ones((n, n)))
+        self._lower_l = lower.tolist()
+        self._upper_l = upper.tolist()
         if stow is None:
             stow = np.clip(np.zeros(n), lower, upper)
         self.stow = _vec(stow, n, "arm.stow")
@@ -210,22 +226,13 @@ class ArmModel:
 
     def forward(self, q: Any) -> ArmPose:
         """Joint frames and tip in the base frame for joint angles q (rad)."""
-        qa = self._q(q)
-        s = np.sin(qa)[:, None, None]
-        c = (1.0 - np.cos(qa))[:, None, None]
-        local = self._A + s * self._B + c * self._C
-        R = np.empty((self.n, 3, 3))
-        p = np.empty((self.n, 3))
-        r_prev = _EYE3
-        p_prev = np.zeros(3)
-        for i in range(self.n):
-            p_prev = p_prev + r_prev @ self.xyz[i]
-            r_prev = r_prev @ local[i]
-            R[i] = r_prev
-            p[i] = p_prev
-        axes = (R @ self.axes[:, :, None])[:, :, 0]
-        tip = p_prev + r_prev @ self.tip_offset
-        return ArmPose(R, p, axes, tip)
+        return self._forward(self._q(q))
+
+    def _forward(self, q: np.ndarray) -> ArmPose:
+        rots, origins, zs, tip = chain(q.tolist(), *self._chain_args)
+        return ArmPose(
+            np.array(rots).reshape(self.n, 3, 3), np.array(origins), np.array(zs), np.array(tip)
+        )
 
     def frames(self, q: Any, R0: Any = None, r0: Any = None) -> ArmPose:
         """Joint frames and tip in the world for base pose (R0, r0); base frame if omitted."""
@@ -239,7 +246,7 @@ class ArmModel:
 
     def tip_position(self, q: Any, R0: Any = None, r0: Any = None) -> np.ndarray:
         """Tip position (3,) m in the base frame, or in the world given the base pose."""
-        tip = self.forward(q).tip
+        tip = np.array(chain(self._q(q).tolist(), *self._chain_args)[3])
         if R0 is None and r0 is None:
             return tip
         R0a, r0a = _pose(R0, r0)
@@ -251,7 +258,8 @@ class ArmModel:
 
     def jacobian(self, q: Any) -> np.ndarray:
         """Geometric Jacobian (3, n) of the tip position in the base frame (m/rad)."""
-        return self._tip_jacobian(self.forward(q))
+        _, origins, zs, tip = chain(self._q(q).tolist(), *self._chain_args)
+        return np.array(tip_jacobian_columns(origins, zs, tip)).T
 
     @property
     def ik_seeds(self) -> np.ndarray:
@@ -303,30 +311,33 @@ class ArmModel:
         self, tgt: np.ndarray, q: np.ndarray, max_iter: int, tol: float, reach_tol: float,
         damping: float,
     ) -> IkResult:
-        pose = self.forward(q)
-        err = tgt - pose.tip
-        err2 = float(err @ err)
+        # Plain floats throughout (smallmath): this runs every frame.
+        tx, ty, tz = tgt.tolist()
+        lower, upper, args = self._lower_l, self._upper_l, self._chain_args
+        ql = q.tolist()
+        _, origins, zs, tip = chain(ql, *args)
+        err = (tx - tip[0], ty - tip[1], tz - tip[2])
+        err2 = err[0] * err[0] + err[1] * err[1] + err[2] * err[2]
         lam2 = damping * damping
         lam2_min = 1e-12
         it = 0
         while it < max_iter and err2 > tol * tol:
             it += 1
-            dq = dls_step_within_limits(
-                self._tip_jacobian(pose), err, lam2, q, self.lower, self.upper
-            )
-            q_new = np.minimum(np.maximum(q + dq, self.lower), self.upper)
-            pose_new = self.forward(q_new)
-            err_new = tgt - pose_new.tip
-            err2_new = float(err_new @ err_new)
+            dq = dls_step(tip_jacobian_columns(origins, zs, tip), err, lam2, ql, lower, upper)
+            q_new = [min(max(v + d, lo), hi) for v, d, lo, hi in zip(ql, dq, lower, upper)]
+            _, origins_new, zs_new, tip_new = chain(q_new, *args)
+            err_new = (tx - tip_new[0], ty - tip_new[1], tz - tip_new[2])
+            err2_new = err_new[0] ** 2 + err_new[1] ** 2 + err_new[2] ** 2
             if err2_new < err2:
-                q, pose, err, err2 = q_new, pose_new, err_new, err2_new
+                ql, origins, zs, tip = q_new, origins_new, zs_new, tip_new
+                err, err2 = err_new, err2_new
                 lam2 = max(lam2 * 0.25, lam2_min)
             else:
                 lam2 = lam2 * 16.0 + lam2_min
                 if lam2 > 1e4:
                     break
-        residual = float(np.sqrt(err2))
-        return IkResult(q, residual, residual <= reach_tol, it)
+        residual = err2**0.5
+        return IkResult(np.array(ql), residual, residual <= reach_tol, it)
 
     # ------------------------------------------------------------------ mass properties
 
@@ -358,51 +369,56 @@ class ArmModel:
         R0a, r0a = _pose(R0, r0)
         return R0a @ c + r0a
 
-    def _momentum_terms(self, pose: ArmPose) -> dict[str, np.ndarray]:
-        """Momentum maps in the base frame about the base-frame origin (see momentum_matrices)."""
-        com, inertia = self._bodies(pose)
+    def _momentum_terms(self, pose: ArmPose) -> tuple[np.ndarray, ...]:
+        """Momentum maps in the base frame about the system centre of mass c:
+        (c (3,), I_c (3, 3) system inertia about c, J_P (3, n) linear momentum per joint
+        rate, J_L (3, n) angular momentum about c per joint rate)."""
+        rot = pose.R
+        com = pose.p + (rot @ self._com_col)[:, :, 0]
+        inertia = rot @ self.link_inertia @ rot.transpose(0, 2, 1)
         m = self.link_mass
+        sub = self._subtree
+        first = sub @ (m[:, None] * com)  # S_j = sum_{k >= j} m_k r_k
+        c = (self.base_mass * self.base_com + first[0]) / self.total_mass
+        # Each body's inertia about c: I_k + m_k (|a_k|^2 I - a_k a_k^T), a_k = r_k - c;
+        # base in row 0.
+        a = np.vstack([self.base_com, com]) - c
+        ma = self._masses[:, None] * a
+        about_c = np.concatenate([self.base_inertia[None], inertia]) - ma[:, :, None] * a[:, None, :]
+        about_c += (ma * a).sum(axis=1)[:, None, None] * _EYE3
+        i_c = about_c.sum(axis=0)
+        phi_c = (sub @ about_c[1:].reshape(self.n, 9)).reshape(self.n, 3, 3)
         z = pose.axes
-        # Subtree sums over k >= j (links only).
-        mr = m[:, None] * com
-        s_sub = np.cumsum(mr[::-1], axis=0)[::-1]
-        # Inertia of each link about the base-frame origin: I_k + m_k (|r|^2 I - r r^T).
-        rr = np.einsum("ki,kj->kij", com, com)
-        r2 = np.einsum("ki,ki->k", com, com)
-        phi_k = inertia + m[:, None, None] * (r2[:, None, None] * _EYE3 - rr)
-        phi_sub = np.cumsum(phi_k[::-1], axis=0)[::-1]
-        # Linear momentum per unit joint rate: z_j x (S_j - M_j p_j).
-        j_tw = _cross_rows(z, s_sub - self._subtree_mass[:, None] * pose.p).T
-        # Angular momentum about the origin per unit joint rate: Phi_j z_j - S_j x (z_j x p_j).
-        h_wq = ((phi_sub @ z[:, :, None])[:, :, 0] - _cross_rows(s_sub, _cross_rows(z, pose.p))).T
-        c0 = self.base_com
-        phi_base = self.base_inertia + self.base_mass * (float(c0 @ c0) * _EYE3 - np.outer(c0, c0))
-        phi_all = phi_sub[0] + phi_base
-        mc = self.base_mass * c0 + s_sub[0]
-        return {"j_tw": j_tw, "h_wq": h_wq, "phi": phi_all, "mc": mc}
+        # Linear: z_j x (S_j - M_j p_j). Angular about c: Phi_c,j z_j + F_j x (z_j x e_j),
+        # F_j = S_j - M_j c (subtree first moment about c), e_j = c - p_j.
+        msub = self._subtree_mass[:, None]
+        j_p = _cross_rows(z, first - msub * pose.p)
+        f = first - msub * c
+        j_l = (phi_c @ z[:, :, None])[:, :, 0] + _cross_rows(f, _cross_rows(z, c - pose.p))
+        return c, i_c, j_p.T, j_l.T
 
     def momentum_matrices(self, q: Any) -> tuple[np.ndarray, np.ndarray]:
         """(H_b (6, 6), H_bm (6, n)) in the base frame, reference point the base-frame origin:
         [P; L] = H_b [v0; w0] + H_bm qd, P linear momentum (kg m/s), L angular momentum about
         the base-frame origin (kg m^2/s)."""
-        t = self._momentum_terms(self.forward(q))
+        c, i_c, j_p, j_l = self._momentum_terms(self.forward(q))
+        mass = self.total_mass
+        sc = skew(c)
         hb = np.zeros((6, 6))
-        hb[:3, :3] = self.total_mass * _EYE3
-        hb[:3, 3:] = -skew(t["mc"])
-        hb[3:, :3] = skew(t["mc"])
-        hb[3:, 3:] = t["phi"]
-        return hb, np.vstack([t["j_tw"], t["h_wq"]])
+        hb[:3, :3] = mass * _EYE3
+        hb[:3, 3:] = -mass * sc
+        hb[3:, :3] = mass * sc
+        hb[3:, 3:] = i_c + mass * (float(c @ c) * _EYE3 - np.outer(c, c))
+        # About the origin: L_0 = L_c + c x P.
+        return hb, np.vstack([j_p, j_l + sc @ j_p])
 
     def _reaction_maps(self, pose: ArmPose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Base-frame maps from qd to base (v0, w0) at zero momentum, and the system com."""
-        t = self._momentum_terms(pose)
-        c = t["mc"] / self.total_mass
-        # Zero momentum: v0 = -w0 x c - J_Tw qd / M and I_c w0 = -(H_wq - c x J_Tw) qd,
-        # I_c the system inertia about its com.
-        i_c = t["phi"] - self.total_mass * (float(c @ c) * _EYE3 - np.outer(c, c))
-        h_c = t["h_wq"] - skew(c) @ t["j_tw"]
-        w_map = -np.linalg.solve(i_c, h_c)
-        v_map = skew(c) @ w_map - t["j_tw"] / self.total_mass
+        c, i_c, j_p, j_l = self._momentum_terms(pose)
+        # Zero momentum: I_c w0 + J_L qd = 0 (the base's own angular momentum about c is
+        # I_c w0 when the joints are still) and M (v0 + w0 x c) + J_P qd = 0.
+        w_map = -_inverse3(i_c) @ j_l
+        v_map = _cross_cols(c, w_map) - j_p / self.total_mass
         return v_map, w_map, c
 
     def base_reaction(self, q: Any, qd: Any, R0: Any = None) -> tuple[np.ndarray, np.ndarray]:
@@ -422,7 +438,7 @@ class ArmModel:
         pose = self.forward(q)
         v_map, w_map, _ = self._reaction_maps(pose)
         # Tip velocity v0 + w0 x tip + J_m qd with the zero-momentum base twist.
-        return pose.tip, self._tip_jacobian(pose) + v_map - skew(pose.tip) @ w_map
+        return pose.tip, self._tip_jacobian(pose) + v_map - _cross_cols(pose.tip, w_map)
 
     def generalized_jacobian(self, q: Any, R0: Any = None) -> np.ndarray:
         """Generalized Jacobian J* (3, n): world tip velocity per joint rate at zero momentum,
@@ -464,29 +480,46 @@ def dls_step_within_limits(
     lower: np.ndarray,
     upper: np.ndarray,
 ) -> np.ndarray:
-    """Damped least-squares step dq = J^T (J J^T + lam2 I)^-1 err (jac (m, n), err (m,)),
-    with the joints that sit at a limit and would be pushed outward frozen (their columns
-    removed and the step solved again on the others)."""
-    free = np.ones(jac.shape[1], dtype=bool)
-    eye = np.eye(jac.shape[0])
-    dq = np.zeros(jac.shape[1])
-    for _ in range(jac.shape[1]):
-        jf = jac * free
-        dq = jf.T @ np.linalg.solve(jf @ jf.T + lam2 * eye, err)
-        push_out = free & (((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0)))
-        if not push_out.any():
-            break
-        free &= ~push_out
-    return dq
+    """Damped least-squares step dq = J^T (J J^T + lam2 I)^-1 err for jac (3, n), err (3,),
+    with the joints at a limit that the step would push outward frozen (their columns
+    dropped and the step solved again on the others). lam2 > 0 unless J has rank 3."""
+    return np.array(
+        dls_step(
+            [tuple(c) for c in jac.T.tolist()],
+            tuple(err.tolist()),
+            lam2,
+            q.tolist(),
+            lower.tolist(),
+            upper.tolist(),
+        )
+    )
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of two (n, 3) arrays (faster than np.cross for small n)."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
+    return np.array(
+        [
+            (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+            for (a0, a1, a2), (b0, b1, b2) in zip(a.tolist(), b.tolist())
+        ]
+    ).reshape(a.shape)
+
+
+def _inverse3(mat: np.ndarray) -> np.ndarray:
+    """Inverse of a non-singular 3x3 matrix by cofactors (faster than np.linalg for 3x3)."""
+    (a, b, c), (d, e, f), (g, h, i) = mat.tolist()
+    co = (e * i - f * h, c * h - b * i, b * f - c * e,
+          f * g - d * i, a * i - c * g, c * d - a * f,
+          d * h - e * g, b * g - a * h, a * e - b * d)
+    det = a * co[0] + b * co[3] + c * co[6]
+    if det == 0.0:
+        raise np.linalg.LinAlgError("singular 3x3 matrix")
+    return np.array(co).reshape(3, 3) / det
+
+
+def _cross_cols(v: np.ndarray, mat: np.ndarray) -> np.ndarray:
+    """v x each column of mat (3, n)."""
+    return skew(v) @ mat
 
 
 def _rotation(R0: Any) -> np.ndarray:
