@@ -212,3 +212,25 @@ def test_stow_outside_limits_and_bad_q_shape_are_rejected():
         ArmModel([j], tip=(0.1, 0, 0), base=base, stow=(2.0,))
     with pytest.raises(ValueError, match=r"q: expected shape \(3,\)"):
         ARM.forward(np.zeros(2))
+
+
+def test_dls_step_freezes_joints_pushed_past_a_limit():
+    from jamicbot.control.kinematics import dls_step_within_limits
+
+    q = np.array([0.2, ARM.upper[1], -0.7])
+    jac = ARM.jacobian(q)
+    # An error along the shoulder joint's own direction of travel (past its upper limit).
+    err = jac[:, 1] * 1e-3
+    free_step = np.linalg.lstsq(jac, err, rcond=None)[0]
+    assert free_step[1] > 0.0  # unconstrained, the shoulder would go past its limit
+    dq = dls_step_within_limits(jac, err, 1e-12, q, ARM.lower, ARM.upper)
+    assert dq[1] == 0.0
+    # The other two joints do the best they can: the residual is the least-squares one
+    # over their columns.
+    sub = np.linalg.lstsq(jac[:, [0, 2]], err, rcond=None)[0]
+    np.testing.assert_allclose(dq[[0, 2]], sub, atol=1e-9)
+    # Every joint at a limit and pushed outward: no step at all, even without damping.
+    at_lower = ARM.lower.copy()
+    dq = dls_step_within_limits(ARM.jacobian(at_lower), -ARM.jacobian(at_lower).sum(axis=1),
+                                0.0, at_lower, ARM.lower, ARM.upper)
+    np.testing.assert_array_equal(dq, 0.0)
