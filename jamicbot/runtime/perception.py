@@ -1,0 +1,245 @@
+"""The per-frame measurement pipeline of the loop: canvas, tracking windows, observations, poses.
+
+Windows live on the quadrant canvas (as on the original tracking vision board), one per
+(camera, mark) pair the rig says the mark is meant for, named ``camera/mark``. Each frame the
+windows are searched around the marks projected from the predicted base pose; the tracked
+positions go back to camera pixels and become observations for the pose methods:
+
+- ``joint`` gets every observation;
+- ``stereo`` (and ``stereo-linear``) the marks meant for two or more cameras;
+- ``nonstereo`` (and ``nonstereo-linear``) the marks meant for one camera only, as in the paper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import CameraModel, Observation, Pose, PoseError, estimate_pose, triangulate
+from ..vision import QuadLayout, Track, WindowTracker, associate, detect_dots
+
+MAX_VIEW_ANGLE = np.radians(75.0)  # a mark counts as visible up to this angle off its face normal
+GATE_PX = 30.0  # association gate when windows start on detected dots, camera px
+ADD_EVERY = 6  # frames between attempts to start windows on marks that came into view
+
+
+@dataclass(frozen=True)
+class MarkBook:
+    """Marks of one body: names, positions (N, 3) and outward normals (N, 3) in the body frame,
+    and for each camera the indices of the marks meant for it."""
+
+    names: tuple[str, ...]
+    positions: np.ndarray
+    normals: np.ndarray
+    meant: dict[str, tuple[int, ...]]
+
+    @classmethod
+    def from_marks(cls, marks) -> "MarkBook":
+        names = tuple(m.name for m in marks)
+        meant: dict[str, list[int]] = {}
+        for i, m in enumerate(marks):
+            for c in m.cameras:
+                meant.setdefault(c, []).append(i)
+        return cls(names, np.array([m.position for m in marks], float).reshape(-1, 3),
+                   np.array([m.normal for m in marks], float).reshape(-1, 3),
+                   {c: tuple(v) for c, v in meant.items()})
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {n: self.positions[i] for i, n in enumerate(self.names)}
+
+    def n_cameras(self, name: str) -> int:
+        i = self.names.index(name)
+        return sum(i in idx for idx in self.meant.values())
+
+
+def expected_marks(cams: Mapping[str, CameraModel], book: MarkBook, R: np.ndarray, t: np.ndarray,
+                   margin_px: float = 0.0, max_angle: float = MAX_VIEW_ANGLE) -> dict[tuple[str, str], np.ndarray]:
+    """{(camera, mark): uv} of the meant marks that face their camera and project into its image
+    (``margin_px`` inside the border) for the body pose X = R @ a + t."""
+    X = book.positions @ R.T + t
+    nrm = book.normals @ R.T
+    cos_max = np.cos(max_angle)
+    out: dict[tuple[str, str], np.ndarray] = {}
+    for cam_name, idx in book.meant.items():
+        cam = cams[cam_name]
+        idx = np.asarray(idx)
+        to_cam = cam.center - X[idx]
+        dist = np.linalg.norm(to_cam, axis=1)
+        facing = np.einsum("ij,ij->i", nrm[idx], to_cam) > cos_max * dist
+        if not facing.any():
+            continue
+        sel = idx[facing]
+        in_front = cam.depth(X[sel]) > 1e-3
+        sel = sel[in_front]
+        if not len(sel):
+            continue
+        uv = cam.project(X[sel])
+        w, h = cam.image_size
+        inside = (uv[:, 0] >= margin_px) & (uv[:, 0] <= w - 1 - margin_px) & (uv[:, 1] >= margin_px) & (uv[:, 1] <= h - 1 - margin_px)
+        for i, p in zip(sel[inside], uv[inside]):
+            out[(cam_name, book.names[i])] = p
+    return out
+
+
+def method_subset(method: str, book: MarkBook, observations: list[Observation]) -> list[Observation]:
+    """The observations a pose method works from (see the module docstring)."""
+    if method.startswith("stereo"):
+        return [o for o in observations if book.n_cameras(o.mark) >= 2]
+    if method.startswith("nonstereo"):
+        return [o for o in observations if book.n_cameras(o.mark) == 1]
+    return observations
+
+
+@dataclass
+class FrameMeasurement:
+    """What perception made of one frame."""
+
+    tracks: dict[str, Track]
+    observations: list[Observation]
+    poses: dict[str, Pose] = field(default_factory=dict)
+    pose_errors: dict[str, str] = field(default_factory=dict)
+    target: np.ndarray | None = None
+    target_source: str = "fixed"
+    windows_started: list[str] = field(default_factory=list)
+
+    @property
+    def n_tracked(self) -> int:
+        return sum(not tr.lost for tr in self.tracks.values())
+
+
+class Perception:
+    """Windows, observations and poses for the loop (one instance per run)."""
+
+    def __init__(self, rig, cams: Mapping[str, CameraModel], layout: QuadLayout) -> None:
+        self.cams = dict(cams)
+        self.layout = layout
+        self.base = MarkBook.from_marks(rig.base.marks)
+        self.base_marks = self.base.as_dict()
+        self.target_book = MarkBook.from_marks(rig.target.marks) if rig.target.marks else None
+        self.target_fixed = None if rig.target.position is None else np.array(rig.target.position, float)
+        tr = rig.tracking
+        self.tracker = WindowTracker(template=tr.template, search=tr.search, mode=tr.mode, min_score=tr.min_score)
+        self.method = rig.pose.method
+        self.record = [m for m in rig.pose.record if m != self.method]
+        self.pixel_sigma = rig.pose.pixel_sigma
+        self.margin = tr.template / 2 + 1
+        self._frame_no = 0
+
+    # -- windows -----------------------------------------------------------------------------
+
+    @staticmethod
+    def key(camera: str, mark: str) -> str:
+        return f"{camera}/{mark}"
+
+    def _start(self, canvas: np.ndarray, frames: Mapping[str, np.ndarray | None],
+               expected: dict[tuple[str, str], np.ndarray], roi: bool) -> list[str]:
+        """Start windows on dots detected near the expected marks; returns the window names."""
+        started = []
+        by_cam: dict[str, dict[str, tuple[float, float]]] = {}
+        for (cam, mark), uv in expected.items():
+            if self.key(cam, mark) not in self.tracker.names:
+                by_cam.setdefault(cam, {})[mark] = (float(uv[0]), float(uv[1]))
+        for cam, exp in by_cam.items():
+            img = frames.get(cam)
+            if img is None:
+                continue
+            if roi:  # look only around each expected mark
+                dots = []
+                r = int(GATE_PX)
+                for u, v in exp.values():
+                    x0, y0 = max(int(u) - r, 0), max(int(v) - r, 0)
+                    patch = img[y0:int(v) + r + 1, x0:int(u) + r + 1]
+                    if patch.size:
+                        dots += [(d.uv[0] + x0, d.uv[1] + y0) for d in detect_dots(patch)]
+            else:
+                dots = [d.uv for d in detect_dots(img)]
+            match = associate(dots, exp, GATE_PX)
+            for mark, uv in match.matches.items():
+                name = self.key(cam, mark)
+                try:
+                    self.tracker.add(name, canvas, tuple(self.layout.to_canvas(cam, uv)))
+                except ValueError:
+                    continue  # too close to the border for a window
+                started.append(name)
+        return started
+
+    def start_windows(self, canvas: np.ndarray, frames: Mapping[str, np.ndarray | None],
+                      R: np.ndarray, t: np.ndarray) -> tuple[list[str], list[str]]:
+        """Start windows on the marks expected at pose (R, t): (started, expected but not found)."""
+        exp = expected_marks(self.cams, self.base, R, t, self.margin)
+        if self.target_book is not None:
+            exp.update(expected_marks(self.cams, self.target_book, np.eye(3), np.zeros(3), self.margin))
+        started = self._start(canvas, frames, exp, roi=False)
+        missing = [self.key(c, m) for c, m in exp if self.key(c, m) not in self.tracker.names]
+        return started, missing
+
+    # -- per frame ---------------------------------------------------------------------------
+
+    def _predictions(self, predicted: tuple[np.ndarray, np.ndarray] | None) -> tuple[dict, dict]:
+        """Canvas predictions for the windows, and the expected visible marks (camera px)."""
+        if predicted is None:
+            return {}, {}
+        exp = expected_marks(self.cams, self.base, predicted[0], predicted[1], self.margin)
+        preds = {}
+        names = set(self.tracker.names)
+        for (cam, mark), uv in exp.items():
+            k = self.key(cam, mark)
+            if k in names:
+                preds[k] = tuple(self.layout.to_canvas(cam, uv))
+        return preds, exp
+
+    def measure(self, canvas: np.ndarray, frames: Mapping[str, np.ndarray | None],
+                predicted: tuple[np.ndarray, np.ndarray] | None, prior: Pose | None) -> FrameMeasurement:
+        """Track every window on ``canvas``, then solve the configured and the recorded pose methods.
+
+        predicted: the base pose (R, t) expected now (for the search windows); prior: a Pose to
+        start the joint method from.
+        """
+        self._frame_no += 1
+        preds, exp = self._predictions(predicted)
+        started = []
+        if exp and self._frame_no % ADD_EVERY == 0:
+            started = self._start(canvas, frames, exp, roi=True)
+        tracks = self.tracker.update(canvas, preds) if self.tracker.names else {}
+        base_obs, target_obs = [], []
+        for name, tr in tracks.items():
+            if tr.lost:
+                continue
+            cam, mark = name.split("/", 1)
+            if frames.get(cam) is None:
+                continue
+            _, uv = self.layout.to_camera(tr.uv)
+            ob = Observation(cam, mark, np.asarray(uv, float))
+            (base_obs if mark in self.base_marks else target_obs).append(ob)
+        m = FrameMeasurement(tracks, base_obs, windows_started=started)
+        for method in [self.method, *self.record]:
+            obs = method_subset(method, self.base, base_obs)
+            try:
+                m.poses[method] = estimate_pose(self.cams, self.base_marks, obs, method,
+                                                prior=prior if method == "joint" else None,
+                                                pixel_sigma=self.pixel_sigma)
+            except PoseError as e:
+                m.pose_errors[method] = str(e)
+        m.target, m.target_source = self._target(target_obs)
+        return m
+
+    def _target(self, obs: list[Observation]) -> tuple[np.ndarray | None, str]:
+        """Target point in the rack frame: from its tracked marks when two cameras see them."""
+        book = self.target_book
+        if book is not None and obs:
+            by_mark: dict[str, dict[str, np.ndarray]] = {}
+            for o in obs:
+                by_mark.setdefault(o.mark, {})[o.camera] = o.uv
+            seen = {k: v for k, v in by_mark.items() if len(v) >= 2}
+            if seen:
+                pts, nominal = [], []
+                for mark, views in seen.items():
+                    names = list(views)
+                    X = triangulate([self.cams[c] for c in names], [views[c][None] for c in names])
+                    pts.append(X[0])
+                    nominal.append(book.positions[book.names.index(mark)])
+                offset = 0.0 if self.target_fixed is None else self.target_fixed - np.mean(nominal, axis=0)
+                return np.mean(pts, axis=0) + offset, "marks"
+        return self.target_fixed, "fixed"
