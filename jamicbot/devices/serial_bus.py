@@ -1,0 +1,645 @@
+"""Shared base of the servo-bus backends (DYNAMIXEL, Feetech): one class, vendors as tables.
+
+A vendor backend is mostly a ``BusSpec`` (register addresses and sizes, byte order, sign
+encodings, units, model names) plus the SDK it drives. The SDK objects are typed here as
+``typing.Protocol``s, so the base never imports an SDK and both SDKs fit.
+
+Angles: the arm angle q (rad) maps to the device angle d = direction * q + zero_offset (rad,
+``JointMap``), and d to ticks = centre + d * ticks_per_turn / (2 pi). Every multi-byte value is
+encoded and decoded here, from raw bytes, never by the SDK's own word helpers (the Feetech SDK's
+byte order is a module global; see ``feetech``).
+
+Transactions that expect a status packet are retried ``retries`` times when the reply is
+missing or corrupt; then a missing reply raises ``DeviceTimeout`` and a corrupt or error
+status raises ``ProtocolError``, each naming the servo ID.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import select
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal, Protocol, TypeVar
+
+import numpy as np
+
+from ..clock import Clock
+from ..errors import UsageError
+from .base import JointActuator, State
+from .errors import DeviceError, DeviceNotFound, DeviceTimeout, ProtocolError
+from .jointmap import JointMap
+
+T = TypeVar("T")
+TWO_PI = 2.0 * math.pi
+
+
+# ------------------------------------------------------------------------------ SDK shapes
+
+
+class PortHandlerLike(Protocol):
+    """What both SDKs' ``PortHandler`` offer (times in ms, as the SDKs keep them)."""
+
+    is_open: bool
+    ser: Any
+    baudrate: int
+    tx_time_per_byte: float
+    packet_start_time: float
+    packet_timeout: float
+
+    def setBaudRate(self, baudrate: int) -> bool: ...
+
+    def closePort(self) -> None: ...
+
+    def readPort(self, length: int) -> bytes: ...
+
+    def writePort(self, packet: Sequence[int]) -> int: ...
+
+    def getCurrentTime(self) -> float: ...
+
+    def getTimeSinceStart(self) -> float: ...
+
+
+class PacketHandlerLike(Protocol):
+    """The packet-handler calls the base uses; results are ``(…, comm_result, status_error)``."""
+
+    def txRxPacket(self, port: PortHandlerLike, txpacket: list[int]) -> tuple[list[int] | None, int, int]: ...
+
+    def readTxRx(self, port: PortHandlerLike, sid: int, address: int, length: int) -> tuple[list[int], int, int]: ...
+
+    def writeTxRx(self, port: PortHandlerLike, sid: int, address: int, length: int, data: list[int]) -> tuple[int, int]: ...
+
+    def getTxRxResult(self, result: int) -> str: ...
+
+
+class GroupSyncWriteLike(Protocol):
+    def addParam(self, sid: int, data: list[int]) -> bool: ...
+
+    def changeParam(self, sid: int, data: list[int]) -> bool: ...
+
+    def txPacket(self) -> int: ...
+
+
+class GroupSyncReadLike(Protocol):
+    data_dict: dict[int, list[int]]
+
+    def addParam(self, sid: int) -> bool: ...
+
+    def txRxPacket(self) -> int: ...
+
+
+class TimedPort:
+    """Mixin for an SDK ``PortHandler``: the status timeout is ``timeout_ms`` plus the wire time
+    of the expected reply (the SDKs use twice a 16 ms USB latency timer, far too long for a
+    1 ms-latency adapter or a pty), and reads wait in ``select`` instead of spinning a core."""
+
+    timeout_ms: float = 20.0
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (SDK name)
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + self.timeout_ms
+
+    def readPort(self, length: int) -> bytes:  # noqa: N802
+        data = self.ser.read(length)
+        if data or length <= 0:
+            return data
+        left_ms = self.packet_timeout - self.getTimeSinceStart()
+        if left_ms > 0:
+            select.select([self.ser.fileno()], [], [], min(left_ms, 2.0) / 1000.0)
+            data = self.ser.read(length)
+        return data
+
+
+# ------------------------------------------------------------------------------ tables
+
+
+@dataclass(frozen=True)
+class Register:
+    """One control-table item: ``address`` and ``size`` in bytes. Negative values are two's
+    complement when ``signed``, or sign-magnitude with the sign at bit ``sign_bit``."""
+
+    address: int
+    size: int
+    signed: bool = False
+    sign_bit: int | None = None
+
+    def encode(self, value: int, order: Literal["little", "big"]) -> list[int]:
+        """Value -> the bytes on the wire."""
+        value = int(value)
+        bits = 8 * self.size
+        if self.sign_bit is not None:
+            mag = abs(value)
+            if mag >= 1 << self.sign_bit:
+                raise ValueError(f"{value} does not fit sign-magnitude with the sign at bit {self.sign_bit}")
+            raw = mag | (1 << self.sign_bit) if value < 0 else mag
+        elif self.signed:
+            if not -(1 << (bits - 1)) <= value < 1 << (bits - 1):
+                raise ValueError(f"{value} does not fit a signed {bits}-bit register")
+            raw = value & ((1 << bits) - 1)
+        else:
+            if not 0 <= value < 1 << bits:
+                raise ValueError(f"{value} does not fit an unsigned {bits}-bit register")
+            raw = value
+        return list(raw.to_bytes(self.size, order))
+
+    def decode(self, data: Sequence[int], order: Literal["little", "big"]) -> int:
+        """The bytes on the wire -> value."""
+        if len(data) < self.size:
+            raise ValueError(f"{len(data)} bytes for a {self.size}-byte register")
+        raw = int.from_bytes(bytes(data[: self.size]), order)
+        if self.sign_bit is not None:
+            mag = raw & ((1 << self.sign_bit) - 1)
+            return -mag if raw & (1 << self.sign_bit) else mag
+        if self.signed and raw & (1 << (8 * self.size - 1)):
+            return raw - (1 << (8 * self.size))
+        return raw
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """A servo family as data.
+
+    ``registers`` must hold ``model_number``, ``firmware``, ``torque_enable``, ``goal_position``,
+    ``present_position``, ``present_velocity``, ``profile_velocity``, ``profile_acceleration``, and
+    ``operating_mode`` when ``operating_modes`` is not empty. Units: ``velocity_unit`` is rad/s per
+    LSB of the profile velocity, ``acceleration_unit`` rad/s^2 per LSB of the profile
+    acceleration, ``present_velocity_unit`` rad/s per LSB of the present velocity.
+    """
+
+    family: str
+    byte_order: Literal["little", "big"]
+    ticks_per_turn: float  # ticks per full turn (a servo of 1024 steps over 300 deg has 1228.8)
+    centre: int  # ticks at device angle 0
+    tick_range: tuple[int, int]  # goal positions the servo takes in position mode
+    registers: Mapping[str, Register]
+    models: Mapping[int, str]
+    operating_modes: Mapping[str, int]
+    velocity_unit: float
+    acceleration_unit: float
+    present_velocity_unit: float
+    sync_read: bool
+    bauds: tuple[int, ...]
+    extended_range: tuple[int, int] | None = None  # goal positions in extended (multi-turn) mode
+
+    def reg(self, name: str) -> Register:
+        try:
+            return self.registers[name]
+        except KeyError:
+            raise DeviceError(f"{self.family} servos have no {name} register") from None
+
+    def model_name(self, model: int) -> str:
+        return f"{model} ({self.models[model]})" if model in self.models else f"{model} (unknown model)"
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    """What the open handshake found for one servo."""
+
+    id: int
+    model: int
+    model_name: str
+    firmware: str
+
+
+@dataclass
+class BusStats:
+    """Counters for telemetry and tests."""
+
+    transactions: int = 0
+    retries: int = 0
+    sync_writes: int = 0
+    sync_reads: int = 0
+    stuffed_packets: int = 0
+    status_warnings: list[str] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------------------ errors
+
+
+def port_open_error(port: str, err: BaseException, device: str) -> DeviceError:
+    """A typed error for a port that does not open, with the OS reason and what to do."""
+    reason = str(err)
+    code = getattr(err, "errno", None)
+    if code is None and isinstance(err.__context__, OSError):
+        code = err.__context__.errno
+    if not os.path.exists(port):
+        return DeviceNotFound(
+            f"cannot open {port}: no such device ({reason}); is the adapter plugged in? "
+            "`jamicbot ports` lists serial ports", device)
+    if code in (errno.EACCES, errno.EPERM) or "ermission denied" in reason:
+        return DeviceError(
+            f"cannot open {port}: permission denied ({reason}); add your user to the dialout group "
+            "(sudo usermod -aG dialout $USER) and log in again", device)
+    if code == errno.EBUSY or "busy" in reason.lower():
+        return DeviceError(
+            f"cannot open {port}: device busy ({reason}); another program holds it "
+            "(brltty grabs CH340 adapters: sudo systemctl mask brltty-udev.service brltty.service)", device)
+    return DeviceError(f"cannot open {port}: {reason}; check the port and the dialout group", device)
+
+
+# ------------------------------------------------------------------------------ the bus
+
+
+class SerialServoBus(JointActuator):
+    """Servos on one serial bus as the arm's joints, plus auxiliary servos by ID.
+
+    Vendor classes give ``spec`` (or set it per instance) and the SDK factories
+    (``_make_port``, ``_make_packet_handler``, ``_make_sync_write``, ``_make_sync_read``), the
+    mapping of SDK result codes (``_comm_kind``), the status-error policy (``_status_problem``)
+    and the handshake read (``_identify``).
+    """
+
+    has_feedback: ClassVar[bool] = True
+    spec: BusSpec
+
+    def __init__(
+        self,
+        name: str,
+        joints: JointMap,
+        port: str,
+        baud: int = 1_000_000,
+        *,
+        retries: int = 2,
+        timeout: float = 0.02,
+        profile_velocity: float = 0.0,
+        profile_acceleration: float = 0.0,
+        on_disable: Literal["hold", "torque_off"] = "hold",
+        model: int | None = None,
+        operating_mode: str = "position",
+        clock: Clock | None = None,
+    ) -> None:
+        super().__init__(name, joints.names, joints.limits, clock)
+        if any(i is None for i in joints.ids):
+            raise UsageError(f"{name}: every joint needs a servo id on a {self.backend} bus")
+        if len(set(joints.ids)) != len(joints.ids):
+            raise UsageError(f"{name}: servo ids {list(joints.ids)} repeat; give each joint its own id")
+        if baud not in self.spec.bauds:
+            raise UsageError(f"{name}: baud {baud} is not a rate the {self.backend} SDK supports; "
+                             f"use one of {', '.join(map(str, self.spec.bauds))}")
+        modes = self.spec.operating_modes or {"position": None}
+        if operating_mode not in modes:
+            raise UsageError(f"{name}: operating_mode {operating_mode!r} is not one of "
+                             f"{sorted(modes)} for {self.spec.family} servos")
+        self.joints = joints
+        self.ids: tuple[int, ...] = tuple(int(i) for i in joints.ids)  # type: ignore[arg-type]
+        self.id_of = dict(zip(joints.names, self.ids))
+        self.port_name = port
+        self.baud = baud
+        self.retries = retries
+        self.timeout = timeout
+        self.profile_velocity = profile_velocity
+        self.profile_acceleration = profile_acceleration
+        self.on_disable = on_disable
+        self.model = model
+        self.operating_mode = operating_mode
+        self.servos: dict[int, ServoInfo] = {}
+        self.stats = BusStats()
+        self._port: PortHandlerLike | None = None
+        self._ph: PacketHandlerLike | None = None
+        self._goal_writer: GroupSyncWriteLike | None = None
+        self._pos_reader: GroupSyncReadLike | None = None
+        self._vel_reader: GroupSyncReadLike | None = None
+        self._aux_ready: set[int] = set()
+        self._check_tick_range()
+        self._profile = self._profile_values()
+
+    # -- vendor hooks ------------------------------------------------------------------------
+
+    def _make_port(self, path: str) -> PortHandlerLike:
+        raise NotImplementedError
+
+    def _make_packet_handler(self) -> PacketHandlerLike:
+        raise NotImplementedError
+
+    def _make_sync_write(self, reg: Register) -> GroupSyncWriteLike:
+        raise NotImplementedError
+
+    def _make_sync_read(self, reg: Register) -> GroupSyncReadLike:
+        raise NotImplementedError
+
+    def _comm_kind(self, result: int) -> Literal["ok", "timeout", "corrupt", "other"]:
+        raise NotImplementedError
+
+    def _status_problem(self, error: int) -> tuple[str, bool] | None:
+        """A failing status error as (text, worth a retry), or None when the reply is usable
+        (hardware alarms are logged by the vendor class and the data kept)."""
+        raise NotImplementedError
+
+    def _identify(self, sid: int) -> tuple[int, str]:
+        """Ping ``sid``; return (model number, firmware text)."""
+        raise NotImplementedError
+
+    # -- geometry ----------------------------------------------------------------------------
+
+    @property
+    def _extended(self) -> bool:
+        return self.operating_mode == "extended_position"
+
+    def _check_tick_range(self) -> None:
+        lo, hi = self.spec.extended_range if self._extended and self.spec.extended_range else self.spec.tick_range
+        ends = np.stack([self.joints.to_device(self.limits[:, 0]), self.joints.to_device(self.limits[:, 1])], 1)
+        for i, joint in enumerate(self.joint_names):
+            ticks = [self.angle_to_ticks(e) for e in ends[i]]
+            if min(ticks) < lo or max(ticks) > hi:
+                raise UsageError(
+                    f"{self.name}: joints[{i}] ({joint}): limits {self.limits[i].tolist()} rad map to ticks "
+                    f"{min(ticks)}..{max(ticks)}, outside the servo's {lo}..{hi}; change zero_offset or the limits"
+                    + ("" if self._extended or not self.spec.extended_range else ", or use operating_mode: extended_position"))
+
+    def angle_to_ticks(self, angle: float) -> int:
+        """Device angle (rad) -> position ticks."""
+        return int(round(self.spec.centre + angle * self.spec.ticks_per_turn / TWO_PI))
+
+    def ticks_to_angle(self, ticks: int | np.ndarray) -> float | np.ndarray:
+        """Position ticks -> device angle (rad)."""
+        return (np.asarray(ticks, float) - self.spec.centre) * TWO_PI / self.spec.ticks_per_turn
+
+    # -- transactions ------------------------------------------------------------------------
+
+    def _sdk(self) -> tuple[PortHandlerLike, PacketHandlerLike]:
+        if self._port is None or self._ph is None:
+            raise DeviceError("bus is not open", self.name)
+        return self._port, self._ph
+
+    def _flush_input(self) -> None:
+        port, _ = self._sdk()
+        port.ser.reset_input_buffer()
+
+    def _transact(self, what: str, sid: int | Callable[[], int], fn: Callable[[], tuple[int, int, T]]) -> T:
+        """Run one request/reply ``fn`` -> (comm result, status error, value) with retries.
+
+        ``sid`` names the servo in errors; a callable gives the ID that failed the last try.
+        """
+        _, ph = self._sdk()
+        failure: tuple[str, str] = ("timeout", "")
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+                self._flush_input()
+            self.stats.transactions += 1
+            result, error, value = fn()
+            kind = self._comm_kind(result)
+            who = sid() if callable(sid) else sid
+            if kind == "ok":
+                problem = self._status_problem(error)
+                if problem is None:
+                    return value
+                text, retry = problem
+                failure = ("status", f"ID {who} answered {what} with an error status: {text}")
+                if not retry:
+                    break
+            elif kind == "timeout":
+                failure = ("timeout", f"no reply from ID {who} to {what}")
+            elif kind == "corrupt":
+                failure = ("corrupt", f"corrupt status packet from ID {who} in reply to {what}")
+            else:
+                raise DeviceError(f"{what} to ID {who} failed: {ph.getTxRxResult(result)} ({result})", self.name)
+        tries = f" after {attempt + 1} tries" if attempt else ""
+        if failure[0] == "timeout":
+            raise DeviceTimeout(f"{failure[1]}{tries}; check its power and cable, the baud rate ({self.baud}) "
+                                "and the ID", self.name)
+        raise ProtocolError(failure[1] + tries, self.name)
+
+    def read_register(self, sid: int, name: str) -> int:
+        """One register of one servo (a read with retries)."""
+        reg = self.spec.reg(name)
+        port, ph = self._sdk()
+
+        def once() -> tuple[int, int, list[int]]:
+            data, result, error = ph.readTxRx(port, sid, reg.address, reg.size)
+            if self._comm_kind(result) == "ok" and len(data) < reg.size:
+                return self._corrupt_code(), error, data
+            return result, error, data
+
+        return reg.decode(self._transact(f"read of {name}", sid, once), self.spec.byte_order)
+
+    def write_register(self, sid: int, name: str, value: int) -> None:
+        """Write one register of one servo and wait for its status (with retries)."""
+        reg = self.spec.reg(name)
+        data = reg.encode(value, self.spec.byte_order)
+        port, ph = self._sdk()
+
+        def once() -> tuple[int, int, None]:
+            result, error = ph.writeTxRx(port, sid, reg.address, reg.size, list(data))
+            return result, error, None
+
+        self._transact(f"write of {name}", sid, once)
+
+    def _corrupt_code(self) -> int:
+        raise NotImplementedError
+
+    def _sync_write(self, writer: GroupSyncWriteLike, reg: Register, values: Mapping[int, int]) -> None:
+        """One sync-write packet: ``values`` {id: value} into ``reg`` of every servo."""
+        for sid, v in values.items():
+            data = reg.encode(v, self.spec.byte_order)
+            if not writer.changeParam(sid, data) and not writer.addParam(sid, data):
+                raise DeviceError(f"sync write: cannot add ID {sid}", self.name)
+        self.stats.sync_writes += 1
+        result = writer.txPacket()
+        if self._comm_kind(result) != "ok":
+            raise DeviceError(f"sync write failed: {self._sdk()[1].getTxRxResult(result)} ({result})", self.name)
+
+    def _sync_read(self, reader: GroupSyncReadLike, reg: Register, what: str) -> dict[int, int]:
+        """One register of every joint servo: one sync read, or per-ID reads where the servos
+        have no sync read."""
+        if not self.spec.sync_read:
+            return {sid: self.read_register(sid, what) for sid in self.ids}
+        failed = [self.ids[0]]
+
+        def once() -> tuple[int, int, dict[int, list[int]]]:
+            for sid in self.ids:
+                reader.data_dict[sid] = []
+            self.stats.sync_reads += 1
+            result = reader.txRxPacket()
+            short = [sid for sid in self.ids if len(reader.data_dict[sid]) < reg.size]
+            failed[0] = short[0] if short else self.ids[0]
+            if self._comm_kind(result) == "ok" and short:
+                result = self._corrupt_code()
+            return result, 0, {sid: list(reader.data_dict[sid]) for sid in self.ids}
+
+        data = self._transact(f"sync read of {what}", lambda: failed[0], once)
+        return {sid: reg.decode(d, self.spec.byte_order) for sid, d in data.items()}
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        port = self._make_port(self.port_name)
+        port.timeout_ms = self.timeout * 1000.0  # type: ignore[attr-defined]
+        try:
+            ok = port.setBaudRate(self.baud)
+        except Exception as e:  # serial.SerialException, OSError: the port did not open
+            raise port_open_error(self.port_name, e, self.name) from e
+        if not ok:
+            raise DeviceError(f"{self.port_name}: the SDK refused baud {self.baud}", self.name)
+        self._port, self._ph = port, self._make_packet_handler()
+        try:
+            self.servos = {}
+            for sid in self.ids:
+                self.servos[sid] = self._handshake(sid)
+        except BaseException:
+            self._close()
+            raise
+
+    def _handshake(self, sid: int) -> ServoInfo:
+        model, firmware = self._identify(sid)
+        if self.model is not None and model != self.model:
+            raise ProtocolError(
+                f"ID {sid} is a different model: expected {self.spec.model_name(self.model)}, "
+                f"found {self.spec.model_name(model)}; fix actuator.model or the servo ID", self.name)
+        if self.model is None and model not in self.spec.models:
+            self.log.warning("%s: ID %d reports model %d, not a known %s model", self.name, sid, model,
+                             self.spec.family)
+        info = ServoInfo(sid, model, self.spec.model_name(model), firmware)
+        self.log.info("%s: ID %d is model %s, firmware %s", self.name, sid, info.model_name, firmware)
+        return info
+
+    def _close(self) -> None:
+        port, self._port, self._ph = self._port, None, None
+        self._goal_writer = self._pos_reader = self._vel_reader = None
+        self._aux_ready.clear()
+        if port is not None and port.is_open:
+            try:
+                port.closePort()
+            except OSError as e:  # an unplugged adapter: nothing left to release
+                self.log.warning("%s: closing %s: %s", self.name, self.port_name, e)
+
+    def _write_mode(self, sid: int, mode: int) -> None:
+        """Write the operating mode (torque is off); vendors that lock EEPROM override this."""
+        self.write_register(sid, "operating_mode", mode)
+
+    def _enable(self) -> None:
+        regs = self.spec.registers
+        for sid in self.ids:
+            self.write_register(sid, "torque_enable", 0)
+        if self.spec.operating_modes:
+            mode = self.spec.operating_modes[self.operating_mode]
+            for sid in self.ids:
+                if self.read_register(sid, "operating_mode") != mode:
+                    self._write_mode(sid, mode)
+        for sid in self.ids:
+            for reg, value in self._profile.items():
+                self.write_register(sid, reg, value)
+        self._goal_writer = self._make_sync_write(regs["goal_position"])
+        if self.spec.sync_read:
+            self._pos_reader = self._make_sync_read(regs["present_position"])
+            self._vel_reader = self._make_sync_read(regs["present_velocity"])
+            for sid in self.ids:
+                self._pos_reader.addParam(sid)
+                self._vel_reader.addParam(sid)
+        # hold where the arm is: goal = present before torque on, so nothing jumps
+        present = self._present_ticks()
+        for sid in self.ids:
+            self.write_register(sid, "goal_position", present[sid])
+        self._set_torque(True)
+
+    def _disable(self) -> None:
+        if self.on_disable == "torque_off":
+            self._set_torque(False)
+
+    def _profile_values(self) -> dict[str, int]:
+        """The profile registers to write at enable, checked against what the servos take."""
+        out = {}
+        for reg, value, unit, text in (
+            ("profile_velocity", self.profile_velocity, self.spec.velocity_unit, "rad/s"),
+            ("profile_acceleration", self.profile_acceleration, self.spec.acceleration_unit, "rad/s^2"),
+        ):
+            if reg not in self.spec.registers:
+                if value > 0:
+                    raise UsageError(f"{self.name}: {self.spec.family} servos have no {reg} register; set it to 0")
+                continue
+            raw = 0 if value <= 0 else max(1, int(round(value / unit)))
+            try:
+                self.spec.registers[reg].encode(raw, self.spec.byte_order)
+            except ValueError:
+                top = (1 << (8 * self.spec.registers[reg].size)) - 1
+                raise UsageError(f"{self.name}: {reg} {value:g} {text} is above what {self.spec.family} servos "
+                                 f"take ({top * unit:.4g} {text}); lower it, or 0 for no limit") from None
+            out[reg] = raw
+        return out
+
+    # -- use ---------------------------------------------------------------------------------
+
+    def _write(self, q: np.ndarray) -> None:
+        d = self.joints.to_device(q)
+        assert self._goal_writer is not None
+        self._sync_write(self._goal_writer, self.spec.registers["goal_position"],
+                         {sid: self.angle_to_ticks(a) for sid, a in zip(self.ids, d)})
+
+    def _present_ticks(self) -> dict[int, int]:
+        return self._sync_read(self._pos_reader, self.spec.registers["present_position"], "present_position")  # type: ignore[arg-type]
+
+    def read(self) -> np.ndarray:
+        """Present joint angles (rad, arm convention), from one sync read where supported."""
+        if self.state is State.CLOSED:
+            raise DeviceError("read() needs an open bus", self.name)
+        if self._pos_reader is None and self.spec.sync_read:
+            self._pos_reader = self._make_sync_read(self.spec.registers["present_position"])
+            for sid in self.ids:
+                self._pos_reader.addParam(sid)
+        ticks = self._present_ticks()
+        d = self.ticks_to_angle(np.array([ticks[sid] for sid in self.ids]))
+        return self.joints.from_device(d)
+
+    def read_velocities(self) -> np.ndarray:
+        """Present joint velocities (rad/s, arm convention)."""
+        if self.state is State.CLOSED:
+            raise DeviceError("read_velocities() needs an open bus", self.name)
+        if self._vel_reader is None and self.spec.sync_read:
+            self._vel_reader = self._make_sync_read(self.spec.registers["present_velocity"])
+            for sid in self.ids:
+                self._vel_reader.addParam(sid)
+        raw = self._sync_read(self._vel_reader, self.spec.registers["present_velocity"], "present_velocity")  # type: ignore[arg-type]
+        return self.joints.direction * np.array([raw[sid] for sid in self.ids], float) * self.spec.present_velocity_unit
+
+    def set_torque(self, on: bool) -> None:
+        """Torque on or off on every joint servo (open or enabled bus)."""
+        if self.state is State.CLOSED:
+            raise DeviceError("set_torque() needs an open bus", self.name)
+        self._set_torque(on)
+
+    def _set_torque(self, on: bool) -> None:
+        for sid in self.ids:
+            self.write_register(sid, "torque_enable", 1 if on else 0)
+
+    def set_aux_position(self, servo_id: int, angle_rad: float) -> None:
+        """Drive a servo on this bus that is not an arm joint (e.g. the holder's latch) to a
+        device angle (rad, 0 = centre). The first call checks its model and turns its torque on."""
+        if self.state is State.CLOSED:
+            raise DeviceError("set_aux_position() needs an open bus", self.name)
+        if servo_id in self.ids:
+            raise UsageError(f"{self.name}: servo {servo_id} is an arm joint; aux servos need their own id")
+        if not math.isfinite(angle_rad):
+            raise UsageError(f"{self.name}: aux servo {servo_id} angle {angle_rad} is not finite")
+        ticks = self.angle_to_ticks(angle_rad)
+        lo, hi = self.spec.tick_range
+        if not lo <= ticks <= hi:
+            raise UsageError(f"{self.name}: aux servo {servo_id} angle {angle_rad:.3f} rad is ticks {ticks}, "
+                             f"outside {lo}..{hi}")
+        if servo_id not in self._aux_ready:
+            self.servos[servo_id] = self._handshake(servo_id)
+            self.write_register(servo_id, "goal_position", ticks)
+            self.write_register(servo_id, "torque_enable", 1)
+            self._aux_ready.add(servo_id)
+        else:
+            self.write_register(servo_id, "goal_position", ticks)
+
+    def scan(self, ids: Sequence[int]) -> list[ServoInfo]:
+        """Ping each ID once (no retries); the servos that answer."""
+        found, retries = [], self.retries
+        self.retries = 0
+        try:
+            for sid in ids:
+                try:
+                    model, fw = self._identify(sid)
+                except DeviceTimeout:
+                    continue
+                found.append(ServoInfo(sid, model, self.spec.model_name(model), fw))
+        finally:
+            self.retries = retries
+        return found
+
+    def describe(self) -> str:
+        found = ", ".join(f"ID {s.id} {s.model_name} fw {s.firmware}" for s in self.servos.values())
+        return f"{self.backend} {self.port_name} @ {self.baud}: {found or 'not open'}"
