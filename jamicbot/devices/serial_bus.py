@@ -377,7 +377,7 @@ class SerialServoBus(JointActuator):
         for attempt in range(self.retries + 1):
             if attempt:
                 self.stats.retries += 1
-                self._flush_input()
+            self._flush_input()  # a late reply to an earlier request must not pass for this one
             self.stats.transactions += 1
             result, error, value = fn()
             kind = self._comm_kind(result)
@@ -464,7 +464,8 @@ class SerialServoBus(JointActuator):
 
     # -- lifecycle ---------------------------------------------------------------------------
 
-    def _open(self) -> None:
+    def _open_port(self) -> None:
+        """Open the serial port and make the packet handler (no servo traffic)."""
         port = self._make_port(self.port_name)
         port.timeout_ms = self.timeout * 1000.0  # type: ignore[attr-defined]
         try:
@@ -474,6 +475,10 @@ class SerialServoBus(JointActuator):
         if not ok:
             raise DeviceError(f"{self.port_name}: the SDK refused baud {self.baud}", self.name)
         self._port, self._ph = port, self._make_packet_handler()
+
+    def _open(self) -> None:
+        """Open the port, then ping every joint servo and check its model (the handshake)."""
+        self._open_port()
         try:
             self.servos = {}
             for sid in self.ids:
@@ -522,12 +527,7 @@ class SerialServoBus(JointActuator):
             for reg, value in self._profile.items():
                 self.write_register(sid, reg, value)
         self._goal_writer = self._make_sync_write(regs["goal_position"])
-        if self.spec.sync_read:
-            self._pos_reader = self._make_sync_read(regs["present_position"])
-            self._vel_reader = self._make_sync_read(regs["present_velocity"])
-            for sid in self.ids:
-                self._pos_reader.addParam(sid)
-                self._vel_reader.addParam(sid)
+        self._ensure_readers()
         # hold where the arm is: goal = present before torque on, so nothing jumps
         present = self._present_ticks()
         for sid in self.ids:
@@ -567,6 +567,16 @@ class SerialServoBus(JointActuator):
         self._sync_write(self._goal_writer, self.spec.registers["goal_position"],
                          {sid: self.angle_to_ticks(a) for sid, a in zip(self.ids, d)})
 
+    def _ensure_readers(self) -> None:
+        """Make the sync readers of present position and velocity (servos with sync read)."""
+        if self._pos_reader is not None or not self.spec.sync_read:
+            return
+        self._pos_reader = self._make_sync_read(self.spec.registers["present_position"])
+        self._vel_reader = self._make_sync_read(self.spec.registers["present_velocity"])
+        for sid in self.ids:
+            self._pos_reader.addParam(sid)
+            self._vel_reader.addParam(sid)
+
     def _present_ticks(self) -> dict[int, int]:
         return self._sync_read(self._pos_reader, self.spec.registers["present_position"], "present_position")  # type: ignore[arg-type]
 
@@ -574,10 +584,7 @@ class SerialServoBus(JointActuator):
         """Present joint angles (rad, arm convention), from one sync read where supported."""
         if self.state is State.CLOSED:
             raise DeviceError("read() needs an open bus", self.name)
-        if self._pos_reader is None and self.spec.sync_read:
-            self._pos_reader = self._make_sync_read(self.spec.registers["present_position"])
-            for sid in self.ids:
-                self._pos_reader.addParam(sid)
+        self._ensure_readers()
         ticks = self._present_ticks()
         d = self.ticks_to_angle(np.array([ticks[sid] for sid in self.ids]))
         return self.joints.from_device(d)
@@ -586,10 +593,7 @@ class SerialServoBus(JointActuator):
         """Present joint velocities (rad/s, arm convention)."""
         if self.state is State.CLOSED:
             raise DeviceError("read_velocities() needs an open bus", self.name)
-        if self._vel_reader is None and self.spec.sync_read:
-            self._vel_reader = self._make_sync_read(self.spec.registers["present_velocity"])
-            for sid in self.ids:
-                self._vel_reader.addParam(sid)
+        self._ensure_readers()
         raw = self._sync_read(self._vel_reader, self.spec.registers["present_velocity"], "present_velocity")  # type: ignore[arg-type]
         return self.joints.direction * np.array([raw[sid] for sid in self.ids], float) * self.spec.present_velocity_unit
 
@@ -625,20 +629,53 @@ class SerialServoBus(JointActuator):
         else:
             self.write_register(servo_id, "goal_position", ticks)
 
-    def scan(self, ids: Sequence[int]) -> list[ServoInfo]:
-        """Ping each ID once (no retries); the servos that answer."""
-        found, retries = [], self.retries
-        self.retries = 0
+    def _with_port(self, fn: Callable[[], T]) -> T:
+        """Run ``fn`` on an open port; a closed bus opens its port (no handshake) for the call."""
+        if self.state is not State.CLOSED:
+            return fn()
+        self._open_port()
         try:
-            for sid in ids:
-                try:
-                    model, fw = self._identify(sid)
-                except DeviceTimeout:
-                    continue
-                found.append(ServoInfo(sid, model, self.spec.model_name(model), fw))
+            return fn()
         finally:
-            self.retries = retries
-        return found
+            self._close()
+
+    def scan(self, ids: Sequence[int]) -> list[ServoInfo]:
+        """Ping each ID once (no retries); the servos that answer, with model and firmware."""
+        def run() -> list[ServoInfo]:
+            found, retries = [], self.retries
+            self.retries = 0
+            try:
+                for sid in ids:
+                    try:
+                        model, fw = self._identify(sid)
+                    except DeviceTimeout:
+                        continue
+                    found.append(ServoInfo(sid, model, self.spec.model_name(model), fw))
+            finally:
+                self.retries = retries
+            return found
+
+        return self._with_port(run)
+
+    def ping_all(self) -> list[tuple[str, int, ServoInfo | DeviceError]]:
+        """The handshake for every joint servo, one result each: (joint, id, info or error)."""
+        def run() -> list[tuple[str, int, ServoInfo | DeviceError]]:
+            out: list[tuple[str, int, ServoInfo | DeviceError]] = []
+            for joint, sid in zip(self.joint_names, self.ids):
+                try:
+                    out.append((joint, sid, self._handshake(sid)))
+                except (DeviceTimeout, ProtocolError) as e:
+                    out.append((joint, sid, e))
+            return out
+
+        return self._with_port(run)
+
+    def present_ticks(self) -> dict[int, int]:
+        """Present position of every joint servo, in ticks (open or enabled bus)."""
+        if self.state is State.CLOSED:
+            raise DeviceError("present_ticks() needs an open bus", self.name)
+        self._ensure_readers()
+        return self._present_ticks()
 
     def describe(self) -> str:
         found = ", ".join(f"ID {s.id} {s.model_name} fw {s.firmware}" for s in self.servos.values())
