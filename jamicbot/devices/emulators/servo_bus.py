@@ -43,6 +43,7 @@ class PtyLink:
         self._on_data = on_data
         self._wake_r, self._wake_w = os.pipe()
         self._stop = False
+        self.closed = False
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
@@ -62,6 +63,8 @@ class PtyLink:
 
     def write(self, data: bytes) -> None:
         with self._lock:
+            if self.closed:
+                return
             view = memoryview(data)
             while view:
                 n = os.write(self.master, view)
@@ -73,8 +76,10 @@ class PtyLink:
         self._stop = True
         os.write(self._wake_w, b"x")
         self._thread.join(timeout=2.0)
-        for fd in (self.master, self._slave, self._wake_r, self._wake_w):
-            os.close(fd)
+        with self._lock:
+            self.closed = True
+            for fd in (self.master, self._slave, self._wake_r, self._wake_w):
+                os.close(fd)
 
 
 # ------------------------------------------------------------------------------ control table
@@ -374,6 +379,18 @@ class BusEmulator:
         with self.lock:
             return [p for p in self.log if instruction is None or p.instruction == instruction]
 
+    def wait_for(self, instruction: int, count: int = 1, timeout: float = 1.0) -> list[Packet]:
+        """Wait until ``count`` packets of ``instruction`` are logged (writes without a reply
+        land asynchronously); returns them, or raises TimeoutError."""
+        end = time.monotonic() + timeout
+        while True:
+            got = self.packets(instruction)
+            if len(got) >= count:
+                return got
+            if time.monotonic() > end:
+                raise TimeoutError(f"{len(got)} of {count} packets of instruction {instruction:#04x} in {timeout} s")
+            time.sleep(0.0005)
+
     def clear_log(self) -> None:
         with self.lock:
             self.log.clear()
@@ -397,9 +414,13 @@ class BusEmulator:
             self._buf += data
             replies = self._feed()
         for delay, raw in replies:
-            if delay > 0:
-                time.sleep(delay)
-            self.link.write(raw)
+            if delay > 0:  # a late reply: sent later, while the bus goes on answering
+                timer = threading.Timer(delay, self.link.write, (raw,))
+                timer.daemon = True
+                timer.start()
+            else:
+                self.link.write(raw)
+
 
     def _feed(self) -> list[tuple[float, bytes]]:
         """Consume complete packets from ``self._buf``; return (delay s, bytes) to send."""
