@@ -149,7 +149,7 @@ class DynamixelCfg(_SerialBus):
 
     type: Literal["dynamixel"]
     protocol: Literal[1.0, 2.0] = 2.0
-    model: int | None = Field(None, description="expected model number of every servo (1030 = XL430-W250)")
+    model: int | None = Field(None, description="expected model number of every servo (1060 = XL430-W250, 1030 = XM430-W210)")
     operating_mode: Literal["position", "extended_position"] = "position"
 
 
