@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMEOUT = 0.004  # s: status timeout in tests (the emulator answers in well under 1 ms)
+TIMEOUT = 0.01  # s: status timeout in tests (the emulator answers in well under 1 ms; margin for load)
 
 
 def joint_map(ids=(1, 2, 3), limits=(-1.6, 1.6), zero=None, direction=None):

@@ -35,7 +35,7 @@ def run(capsys, *argv):
 
 
 def test_scan_finds_the_servos(capsys, rig, emu):
-    code, out, _ = run(capsys, "servos", "--rig", rig, "--port", emu.path, "--timeout", "0.002", "scan", "--ids", "0-5")
+    code, out, _ = run(capsys, "servos", "--rig", rig, "--port", emu.path, "--timeout", "0.01", "scan", "--ids", "0-5")
     assert code == 0
     assert "3 servo(s) among 6 IDs" in out
     for sid in (1, 2, 3):

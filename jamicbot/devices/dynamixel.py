@@ -21,7 +21,7 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 
 from ..clock import Clock
 from .jointmap import JointMap
-from .serial_bus import BusSpec, GroupSyncReadLike, GroupSyncWriteLike, Register, SerialServoBus, TimedPort
+from .serial_bus import BusSpec, BusStats, GroupSyncReadLike, GroupSyncWriteLike, Register, SerialServoBus, TimedPort
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rev/min
 RPM2 = 2.0 * math.pi / 3600.0  # rad/s^2 per rev/min^2
@@ -118,14 +118,14 @@ class DxlPort(TimedPort, dxl.PortHandler):
 class StuffingPacketHandler(Protocol2PacketHandler):
     """Protocol 2.0 handler that sends byte-stuffed packets as stuffed (see the module text)."""
 
-    def __init__(self) -> None:
-        self.stuffed_packets = 0
+    def __init__(self, stats: BusStats | None = None) -> None:
+        self.stats = stats or BusStats()
 
     def addStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
         stuffed = super().addStuffing(packet)
         if stuffed is not packet:  # the SDK built a longer copy: put it in the caller's list
             packet[:] = stuffed
-            self.stuffed_packets += 1
+            self.stats.stuffed_packets += 1
         return packet
 
 
@@ -157,7 +157,7 @@ class DynamixelBus(SerialServoBus):
         return DxlPort(path)
 
     def _make_packet_handler(self):
-        return StuffingPacketHandler() if self.protocol == 2.0 else Protocol1PacketHandler()
+        return StuffingPacketHandler(self.stats) if self.protocol == 2.0 else Protocol1PacketHandler()
 
     def _make_sync_write(self, reg: Register) -> GroupSyncWriteLike:
         port, ph = self._sdk()
@@ -166,11 +166,6 @@ class DynamixelBus(SerialServoBus):
     def _make_sync_read(self, reg: Register) -> GroupSyncReadLike:
         port, ph = self._sdk()
         return dxl.GroupSyncRead(port, ph, reg.address, reg.size)
-
-    def _write(self, q) -> None:
-        super()._write(q)
-        if isinstance(self._ph, StuffingPacketHandler):
-            self.stats.stuffed_packets = self._ph.stuffed_packets
 
     # -- results -------------------------------------------------------------------------------
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import errno
 import math
+from abc import abstractmethod
 import os
 import select
 from collections.abc import Callable, Mapping, Sequence
@@ -307,29 +308,36 @@ class SerialServoBus(JointActuator):
 
     # -- vendor hooks ------------------------------------------------------------------------
 
+    @abstractmethod
     def _make_port(self, path: str) -> PortHandlerLike:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _make_packet_handler(self) -> PacketHandlerLike:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _make_sync_write(self, reg: Register) -> GroupSyncWriteLike:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _make_sync_read(self, reg: Register) -> GroupSyncReadLike:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _comm_kind(self, result: int) -> Literal["ok", "timeout", "corrupt", "other"]:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _status_problem(self, error: int) -> tuple[str, bool] | None:
         """A failing status error as (text, worth a retry), or None when the reply is usable
         (hardware alarms are logged by the vendor class and the data kept)."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _identify(self, sid: int) -> tuple[int, str]:
         """Ping ``sid``; return (model number, firmware text)."""
-        raise NotImplementedError
+        ...
 
     # -- geometry ----------------------------------------------------------------------------
 
@@ -427,8 +435,9 @@ class SerialServoBus(JointActuator):
 
         self._transact(f"write of {name}", sid, once)
 
+    @abstractmethod
     def _corrupt_code(self) -> int:
-        raise NotImplementedError
+        """The SDK's "corrupt status packet" result code."""
 
     def _sync_write(self, writer: GroupSyncWriteLike, reg: Register, values: Mapping[int, int]) -> None:
         """One sync-write packet: ``values`` {id: value} into ``reg`` of every servo."""
@@ -443,7 +452,7 @@ class SerialServoBus(JointActuator):
 
     def _sync_read(self, reader: GroupSyncReadLike, reg: Register, what: str) -> dict[int, int]:
         """One register of every joint servo: one sync read, or per-ID reads where the servos
-        have no sync read."""
+        have no sync read. (The SDKs' sync readers drop each reply's status error byte.)"""
         if not self.spec.sync_read:
             return {sid: self.read_register(sid, what) for sid in self.ids}
         failed = [self.ids[0]]
