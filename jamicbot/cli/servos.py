@@ -118,7 +118,7 @@ def _read(bus: SerialServoBus) -> int:
         ticks = bus.present_ticks()
         q = bus.read()
     rows = [(j, sid, ticks[sid], f"{a:+.4f}", f"{math.degrees(a):+.2f}")
-            for j, sid, a in zip(bus.joint_names, bus.ids, q)]
+            for j, sid, a in zip(bus.joint_names, bus.ids, q + 0.0)]  # + 0.0: no "-0.0000"
     print(table(["joint", "id", "ticks", "rad", "deg"], rows))
     return 0
 
@@ -148,7 +148,7 @@ def _move(bus: SerialServoBus, args: argparse.Namespace) -> int:
                 time.sleep(0.01)
                 present = bus.read()
     rows = [(j, f"{g:+.4f}", f"{a:+.4f}", f"{math.degrees(a):+.2f}")
-            for j, g, a in zip(bus.joint_names, q, present)]
+            for j, g, a in zip(bus.joint_names, q + 0.0, present + 0.0)]
     print(table(["joint", "goal rad", "present rad", "present deg"], rows))
     if bus.on_disable == "torque_off":
         print("torque is off again (actuator.on_disable: torque_off)")
