@@ -13,7 +13,7 @@ actuator:
   port: /dev/ttyUSB0
   baud: 1000000
   protocol: 2.0
-  model: 1030
+  model: 1060            # XL430-W250 (1030 would be an XM430-W210)
   operating_mode: position
   profile_velocity: 3.0
   profile_acceleration: 20.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from servo_support import bus_actuator, write_rig
+from .servo_support import bus_actuator, write_rig
 
 import jamicbot.cli as cli
 from jamicbot.devices.emulators import DynamixelBusEmulator, FeetechBusEmulator
@@ -109,7 +109,7 @@ def test_torque_on_off_feetech(capsys, tmp_path):
 
 
 def test_not_a_bus_rig_is_exit_2(capsys):
-    from servo_support import ROOT
+    from .servo_support import ROOT
 
     code, _, err = run(capsys, "servos", "--rig", str(ROOT / "config/mock.yaml"), "ping")
     assert code == 2 and "is not a servo bus" in err

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from dynamixel_sdk import GroupSyncWrite
 from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
-from servo_support import TIMEOUT, bus_actuator, joint_map, write_rig
+from .servo_support import TIMEOUT, bus_actuator, joint_map, write_rig
 
 from jamicbot.devices import BuildContext, build
 from jamicbot.devices.base import State

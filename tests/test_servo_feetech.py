@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scservo_sdk as scs
 from scservo_sdk import scservo_def
-from servo_support import TIMEOUT, bus_actuator, joint_map, write_rig
+from .servo_support import TIMEOUT, bus_actuator, joint_map, write_rig
 
 from jamicbot.devices import BuildContext, build
 from jamicbot.devices.emulators import FeetechBusEmulator
