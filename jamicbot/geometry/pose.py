@@ -1,0 +1,446 @@
+"""Pose of the robot base from mark observations in calibrated cameras.
+
+Frames: marks a_i (m) are fixed in the base frame; the pose (R, t) maps them to the world
+(rack) frame, X_world = R @ a + t. Observations are raw pixels (distortion present).
+
+Methods (``estimate_pose(..., method=...)``):
+
+- ``stereo``: marks seen by two or more cameras are triangulated (reprojection-optimal), then
+  R, t by the rotation-constrained least-squares fit (Kabsch, no scale); >= 3 non-collinear marks.
+- ``nonstereo``: the paper's arrangement, each mark used in one camera only; the paper's
+  12-unknown linear system as a start, then Gauss-Newton on the reprojection error with R on
+  SO(3); >= 6 marks, not coplanar in the base frame.
+- ``joint`` (default): every observation of every mark in every camera; start from the prior,
+  else the 12-unknown linear system over all observations, else the stereo fit; then
+  Levenberg-Marquardt on the reprojection error with rotation-vector increments, a Huber loss
+  (scale ``huber_px``) and rejection of gross outliers (residual above
+  max(``reject_px``, 6 sigma_hat)); works with three marks in all when a prior is given.
+- ``stereo-linear`` / ``nonstereo-linear``: the paper's linear solutions as published
+  (PAPER.md; linear triangulation, R0 = [dp..][da..]^-1, or the 12-unknown system), then the
+  nearest rotation by SVD. Baselines.
+
+Ill-conditioning: a linear system or a Gauss-Newton normal matrix whose Jacobi-scaled
+condition number exceeds ``COND_MAX`` = 1e8 (coplanar marks where depth is needed, collinear
+marks, a degenerate view), too few marks, or a used mark behind a camera raise PoseError.
+
+Covariance: ``Pose.cov`` (6x6) is sigma^2 (J^T W J)^-1 of the reprojection residuals of the
+used observations at the returned pose, parameter order (t_x, t_y, t_z, w_x, w_y, w_z):
+translation (m) then a rotation-vector perturbation (rad) in the world frame,
+R_true = exp([w]x) R. sigma is ``pixel_sigma`` if given, else estimated from the residuals
+(1 px when there is no redundancy). For the non-joint methods it is the information the used
+observations carry (a lower bound on their actual error).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from jamicbot.geometry.camera import CameraModel
+from jamicbot.geometry.projection import StackedCameras
+from jamicbot.geometry.rotations import exp_so3, nearest_rotation
+from jamicbot.geometry.triangulation import triangulate
+
+COND_MAX = 1e8
+METHODS = ("joint", "stereo", "nonstereo", "stereo-linear", "nonstereo-linear")
+
+
+class PoseError(ValueError):
+    """The requested pose method cannot run (or would be ill-conditioned) on these observations."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One mark seen in one camera: raw pixel position uv (2,) (distortion present)."""
+
+    camera: str
+    mark: str
+    uv: np.ndarray
+
+
+@dataclass
+class Pose:
+    """Base pose: X_world = R @ a + t. cov order: translation (m), rotation vector (rad, world)."""
+
+    R: np.ndarray
+    t: np.ndarray
+    rms_px: float
+    cov: np.ndarray
+    method: str
+    used: list[tuple[str, str]]
+    residuals: np.ndarray  # (len(used), 2) projected minus observed, px
+    rejected: list[tuple[str, str]] = field(default_factory=list)
+    iterations: int = 0
+
+
+class _Obs:
+    """Observations as arrays; rows sorted as given, with unknown names refused."""
+
+    def __init__(self, cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
+                 observations: Sequence[Observation]):
+        self.cam_names = list(cams)
+        self.cams = [cams[n] for n in self.cam_names]
+        cidx = {n: i for i, n in enumerate(self.cam_names)}
+        for o in observations:
+            if o.camera not in cidx:
+                raise PoseError(f"observation of mark {o.mark!r} in unknown camera {o.camera!r}")
+            if o.mark not in marks:
+                raise PoseError(f"observation of unknown mark {o.mark!r} in camera {o.camera!r}")
+        try:
+            uv = np.array([o.uv for o in observations], dtype=float).reshape(len(observations), 2)
+        except ValueError:
+            raise PoseError("every observation uv must be two pixel coordinates") from None
+        keep = np.isfinite(uv).all(axis=1)
+        obs = [o for o, k in zip(observations, keep) if k]
+        keys = {(o.camera, o.mark) for o in obs}
+        if len(keys) != len(obs):
+            raise PoseError("a mark is observed twice in the same camera")
+        self.cam = np.array([cidx[o.camera] for o in obs], dtype=int)
+        self.mark = [o.mark for o in obs]
+        self.uv = uv[keep]
+        self.a = np.array([marks[m] for m in self.mark], dtype=float).reshape(-1, 3)
+
+    def subset(self, rows) -> "_Obs":
+        o = object.__new__(_Obs)
+        o.cam_names, o.cams = self.cam_names, self.cams
+        rows = np.asarray(rows, dtype=int)
+        o.cam, o.uv, o.a = self.cam[rows], self.uv[rows], self.a[rows]
+        o.mark = [self.mark[i] for i in rows]
+        return o
+
+    def pairs(self) -> list[tuple[str, str]]:
+        return [(self.cam_names[c], m) for c, m in zip(self.cam, self.mark)]
+
+    def ideal(self) -> np.ndarray:
+        out = self.uv.copy()
+        for j, c in enumerate(self.cams):
+            sel = self.cam == j
+            if c._has_dist and np.any(sel):
+                out[sel] = c.undistort(self.uv[sel])
+        return out
+
+
+# --- geometry checks ---------------------------------------------------------------------------
+
+def _scatter_sv(pts: np.ndarray) -> np.ndarray:
+    """Singular values of the centred points (descending), normalised by the largest."""
+    if len(pts) < 2:
+        return np.zeros(3)
+    s = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+    s = np.concatenate([s, np.zeros(3 - len(s))])
+    return s / s[0] if s[0] > 0 else s
+
+
+def _non_collinear(pts: np.ndarray) -> bool:
+    return len(pts) >= 3 and _scatter_sv(pts)[1] ** 2 > 1.0 / COND_MAX
+
+
+def _non_coplanar(pts: np.ndarray) -> bool:
+    return len(pts) >= 4 and _scatter_sv(pts)[2] ** 2 > 1.0 / COND_MAX
+
+
+def _scaled_cond(H: np.ndarray) -> float:
+    d = np.sqrt(np.abs(np.diag(H)))
+    if np.any(d == 0):
+        return np.inf
+    ev = np.linalg.eigvalsh(H / np.outer(d, d))
+    return np.inf if ev[0] <= 0 else float(ev[-1] / ev[0])
+
+
+# --- observation selection -----------------------------------------------------------------------
+
+def _stereo_marks(o: _Obs) -> list[str]:
+    count: dict[str, int] = {}
+    for m in o.mark:
+        count[m] = count.get(m, 0) + 1
+    return [m for m in dict.fromkeys(o.mark) if count[m] >= 2]
+
+
+def _one_camera_per_mark(o: _Obs) -> np.ndarray:
+    """Rows using each mark in one camera only: a mark seen by one camera stays there; a mark
+    seen by several goes to the camera with the fewest marks assigned so far."""
+    by_mark: dict[str, list[int]] = {}
+    for i, m in enumerate(o.mark):
+        by_mark.setdefault(m, []).append(i)
+    load = np.zeros(len(o.cams), dtype=int)
+    rows = []
+    for m, rs in sorted(by_mark.items(), key=lambda kv: len(kv[1])):
+        best = min(rs, key=lambda r: (load[o.cam[r]], o.cam[r]))
+        load[o.cam[best]] += 1
+        rows.append(best)
+    return np.array(sorted(rows), dtype=int)
+
+
+def _distinct_points(o: _Obs) -> np.ndarray:
+    return np.array([o.a[o.mark.index(m)] for m in dict.fromkeys(o.mark)]).reshape(-1, 3)
+
+
+# --- linear solutions ------------------------------------------------------------------------------
+
+def _linear12(o: _Obs) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's non-stereo system A_i (r0 + R0 a_i) = b_i in the 12 unknowns (r0, R0)."""
+    if len(o.uv) < 6:
+        raise PoseError(f"the 12-unknown linear system needs 6 or more observations, got {len(o.uv)}")
+    if not _non_coplanar(_distinct_points(o)):
+        raise PoseError("marks are coplanar in the base frame; the 12-unknown linear system needs depth")
+    ideal = o.ideal()
+    Ps = np.stack([c.P for c in o.cams])[o.cam]  # (M,3,4)
+    H, V = ideal[:, 0:1], ideal[:, 1:2]
+    rowH = Ps[:, 0, :3] - H * Ps[:, 2, :3]
+    rowV = Ps[:, 1, :3] - V * Ps[:, 2, :3]
+    bH = H[:, 0] * Ps[:, 2, 3] - Ps[:, 0, 3]
+    bV = V[:, 0] * Ps[:, 2, 3] - Ps[:, 1, 3]
+    rows = np.empty((2 * len(H), 3))
+    rows[0::2], rows[1::2] = rowH, rowV
+    a2 = np.repeat(o.a, 2, axis=0)
+    A = np.hstack([rows, (rows[:, :, None] * a2[:, None, :]).reshape(-1, 9)])
+    b = np.empty(2 * len(H))
+    b[0::2], b[1::2] = bH, bV
+    scale = np.linalg.norm(A, axis=0)
+    if np.any(scale == 0):
+        raise PoseError("the 12-unknown linear system is singular (a degenerate view)")
+    As = A / scale
+    sv = np.linalg.svd(As, compute_uv=False)
+    if sv[-1] <= 0 or (sv[0] / sv[-1]) ** 2 > COND_MAX:
+        raise PoseError(f"the 12-unknown linear system is ill-conditioned (condition {(sv[0] / max(sv[-1], 1e-300)) ** 2:.1e} "
+                        f"> {COND_MAX:.0e}); marks nearly coplanar or a degenerate view")
+    x = np.linalg.lstsq(As, b, rcond=None)[0] / scale
+    return x[3:].reshape(3, 3), x[:3]
+
+
+def _stereo_points(o: _Obs, method: str) -> tuple[list[str], np.ndarray]:
+    names = _stereo_marks(o)
+    if len(names) < 3:
+        raise PoseError(f"stereo needs 3 or more marks seen by two or more cameras, got {len(names)}")
+    idx = {m: i for i, m in enumerate(names)}
+    uvs = [np.full((len(names), 2), np.nan) for _ in o.cams]
+    for c, m, u in zip(o.cam, o.mark, o.uv):
+        if m in idx:
+            uvs[c][idx[m]] = u
+    used_cams = [j for j in range(len(o.cams)) if np.any(np.isfinite(uvs[j][:, 0]))]
+    P = triangulate([o.cams[j] for j in used_cams], [uvs[j] for j in used_cams], method=method)
+    if not np.all(np.isfinite(P)):
+        bad = [names[i] for i in np.flatnonzero(~np.all(np.isfinite(P), axis=1))]
+        raise PoseError(f"cannot triangulate mark {bad[0]!r} (parallel rays or behind a camera)")
+    return names, P
+
+
+def _kabsch(a: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if not _non_collinear(a):
+        raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
+    ac, pc = a.mean(axis=0), p.mean(axis=0)
+    Hm = (a - ac).T @ (p - pc)
+    U, _, Vt = np.linalg.svd(Hm)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0])
+    R = Vt.T @ D @ U.T
+    return R, pc - R @ ac
+
+
+def _stereo_linear(a: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R0 [a2-a1, a3-a1, (a2-a1)x(a3-a1)] = [p2-p1, p3-p1, (p2-p1)x(p3-p1)] (least squares for
+    more than three marks), nearest rotation, r0 = p1 - R0 a1."""
+    if not _non_collinear(a):
+        raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
+    da, dp = (a[1:] - a[0]).T, (p[1:] - p[0]).T
+    A = np.hstack([da, np.cross(da[:, 0], da[:, 1])[:, None]])
+    B = np.hstack([dp, np.cross(dp[:, 0], dp[:, 1])[:, None]])
+    sv = np.linalg.svd(A, compute_uv=False)
+    if (sv[0] / sv[-1]) ** 2 > COND_MAX:
+        raise PoseError("first two mark differences are nearly parallel; the published stereo formula is ill-conditioned")
+    R = nearest_rotation(B @ np.linalg.pinv(A))
+    return R, p[0] - R @ a[0]
+
+
+# --- Gauss-Newton ---------------------------------------------------------------------------------
+
+class _Eval:
+    """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights."""
+
+    __slots__ = ("r", "z", "J", "w", "cost")
+
+    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
+        Ra = o.a @ R.T
+        pr, self.z, D = sc.project(Ra + t, jacobian=True)
+        self.r = r = pr - o.uv
+        J = np.empty((len(r), 2, 6))
+        J[:, :, :3] = D
+        # d(exp([w]x) R a)/dw = -[R a]x
+        J[:, :, 3] = D[:, :, 2] * Ra[:, 1:2] - D[:, :, 1] * Ra[:, 2:3]
+        J[:, :, 4] = D[:, :, 0] * Ra[:, 2:3] - D[:, :, 2] * Ra[:, 0:1]
+        J[:, :, 5] = D[:, :, 1] * Ra[:, 0:1] - D[:, :, 0] * Ra[:, 1:2]
+        self.J = J
+        e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+        if (self.z <= 0).any():
+            self.cost, self.w = np.inf, np.ones(len(r))
+        elif huber_px is None:
+            self.cost, self.w = float(e2.sum()), np.ones(len(r))
+        else:
+            e = np.sqrt(e2)
+            big = e > huber_px
+            self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
+            self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
+
+    def normal(self) -> tuple[np.ndarray, np.ndarray]:
+        Jf = self.J.reshape(-1, 6)
+        Jw = Jf * np.repeat(self.w, 2)[:, None]
+        return Jw.T @ Jf, Jw.T @ self.r.reshape(-1)
+
+
+def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
+           max_iter: int, tol: float = 1e-10):
+    """Levenberg-Marquardt on the (Huber-weighted) reprojection error, left rotation-vector
+    increments R <- exp([w]x) R; stops when the step is below tol (m, rad)."""
+    ev = _Eval(o, sc, R, t, huber_px)
+    if not np.isfinite(ev.cost):
+        raise PoseError("start pose puts a mark behind a camera")
+    lam = 1e-8
+    it = 0
+    H, g = ev.normal()
+    while it < max_iter:
+        it += 1
+        dH = np.diag(H).copy()
+        try:
+            step = -np.linalg.solve(H + np.diag(lam * dH), g)
+        except np.linalg.LinAlgError:
+            raise PoseError("singular normal matrix (degenerate geometry)") from None
+        if np.abs(step).max() < tol:
+            break
+        Rn = exp_so3(step[3:]) @ R
+        tn = t + step[:3]
+        evn = _Eval(o, sc, Rn, tn, huber_px)
+        if evn.cost <= ev.cost:
+            R, t, ev = Rn, tn, evn
+            H, g = ev.normal()
+            lam = max(lam * 0.1, 1e-10)
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return R, t, ev, it
+
+
+def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, pixel_sigma: float | None,
+            rejected=(), iterations: int = 0) -> Pose:
+    """Checks (depth, conditioning) and covariance at the returned pose."""
+    if ev is None:
+        ev = _Eval(o, sc, R, t, None)
+    if (ev.z <= 0).any():
+        bad = o.pairs()[int(np.argmin(ev.z))]
+        raise PoseError(f"mark {bad[1]!r} is behind camera {bad[0]!r} at the solution")
+    H, _ = ev.normal()
+    cond = _scaled_cond(H)
+    if cond > COND_MAX:
+        why = ("marks are collinear in the base frame" if not _non_collinear(_distinct_points(o))
+               else "too few marks or a degenerate view")
+        raise PoseError(f"pose is ill-conditioned (scaled condition {cond:.1e} > {COND_MAX:.0e}): {why}")
+    r = ev.r
+    e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+    dof = r.size - 6
+    if pixel_sigma is not None:
+        s2 = float(pixel_sigma) ** 2
+    elif dof > 0:
+        s2 = float((ev.w * e2).sum() / dof)
+    else:
+        s2 = 1.0
+    return Pose(R=R, t=t, rms_px=float(np.sqrt(e2.mean())), cov=s2 * np.linalg.inv(H), method=method,
+                used=o.pairs(), residuals=r, rejected=list(rejected), iterations=iterations)
+
+
+# --- public ----------------------------------------------------------------------------------------
+
+def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
+                  observations: Sequence[Observation], method: str = "joint", prior: Pose | None = None,
+                  pixel_sigma: float | None = None, huber_px: float = 2.0, reject_px: float = 3.0,
+                  max_iter: int = 10) -> Pose:
+    """Base pose from mark observations (see the module docstring for methods and conventions).
+
+    cams: {name: CameraModel}; marks: {name: (3,) base-frame metres}; observations: raw pixels.
+    prior: a Pose to start the joint method from (e.g. the last frame's). huber_px: Huber loss
+    scale (px); reject_px: floor of the gross-outlier threshold (px). Raises PoseError.
+    """
+    if method not in METHODS:
+        raise PoseError(f"unknown pose method {method!r}; use one of {', '.join(METHODS)}")
+    o = _Obs(cams, marks, observations)
+    if len(o.uv) == 0:
+        raise PoseError("no observations")
+    if method in ("stereo", "stereo-linear"):
+        names, P = _stereo_points(o, "optimal" if method == "stereo" else "linear")
+        A = np.array([np.asarray(marks[m], dtype=float) for m in names])
+        R, t = (_kabsch if method == "stereo" else _stereo_linear)(A, P)
+        sel = set(names)
+        ob = o.subset([i for i, m in enumerate(o.mark) if m in sel])
+        return _finish(ob, StackedCameras(ob.cams, ob.cam), R, t, None, method, pixel_sigma)
+    if method in ("nonstereo", "nonstereo-linear"):
+        ob = o.subset(_one_camera_per_mark(o))
+        M, t = _linear12(ob)
+        R = nearest_rotation(M)
+        sc = StackedCameras(ob.cams, ob.cam)
+        if method == "nonstereo-linear":
+            return _finish(ob, sc, R, t, None, method, pixel_sigma)
+        R, t, ev, it = _solve(ob, sc, R, t, None, max_iter)
+        return _finish(ob, sc, R, t, ev, method, pixel_sigma, iterations=it)
+    # joint
+    nmarks = len(set(o.mark))
+    if nmarks < 3:
+        raise PoseError(f"joint pose needs 3 or more marks, got {nmarks} marks in {len(o.uv)} observations")
+    if prior is not None:
+        R, t = np.asarray(prior.R, dtype=float), np.asarray(prior.t, dtype=float)
+    else:
+        R = t = None
+        errors = []
+        pts = _distinct_points(o)
+        if not _non_collinear(pts):
+            raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
+        if len(o.uv) >= 6 and _non_coplanar(pts):
+            try:
+                M, t = _linear12(o)
+                R = nearest_rotation(M)
+            except PoseError as e:
+                errors.append(str(e))
+        if R is None:
+            try:
+                names, P = _stereo_points(o, "optimal")
+                R, t = _kabsch(np.array([np.asarray(marks[m], dtype=float) for m in names]), P)
+            except PoseError as e:
+                errors.append(str(e))
+        if R is None:
+            raise PoseError("joint pose has no start (give a prior): " + "; ".join(errors))
+    sc = StackedCameras(o.cams, o.cam)
+    R, t, ev, it = _solve(o, sc, R, t, huber_px, max_iter)
+    rejected: list[tuple[str, str]] = []
+    while len(o.uv) > 3:
+        e = np.sqrt(ev.r[:, 0] ** 2 + ev.r[:, 1] ** 2)
+        sigma = np.median(e) / 1.1774  # median of a 2-D Gaussian error norm is 1.1774 sigma
+        worst = int(np.argmax(e))
+        if e[worst] <= max(reject_px, 6.0 * sigma):
+            break
+        keep = np.delete(np.arange(len(o.uv)), worst)
+        sub = o.subset(keep)
+        if len(set(sub.mark)) < 3:
+            break
+        rejected.append(o.pairs()[worst])
+        o = sub
+        sc = StackedCameras(o.cams, o.cam)
+        R, t, ev, it2 = _solve(o, sc, R, t, huber_px, max_iter)
+        it += it2
+    return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it)
+
+
+def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
+                      observations: Sequence[Observation], prior: Pose | None = None) -> dict[str, bool]:
+    """Which methods could run on these observations (mark-count and base-frame geometry
+    checks only; a degenerate view can still make estimate_pose raise)."""
+    try:
+        o = _Obs(cams, marks, observations)
+    except PoseError:
+        return {m: False for m in METHODS}
+    smarks = _stereo_marks(o)
+    stereo = len(smarks) >= 3 and _non_collinear(np.array([marks[m] for m in smarks], dtype=float))
+    pts = _distinct_points(o) if len(o.uv) else np.zeros((0, 3))
+    nonstereo = len(pts) >= 6 and _non_coplanar(pts)
+    joint = len(pts) >= 3 and _non_collinear(pts) and (
+        prior is not None or stereo or (len(o.uv) >= 6 and _non_coplanar(pts)))
+    return {"joint": joint, "stereo": stereo, "nonstereo": nonstereo,
+            "stereo-linear": stereo, "nonstereo-linear": nonstereo}

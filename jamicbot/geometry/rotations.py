@@ -1,0 +1,64 @@
+"""Rotations: rotation vectors (axis * angle, radians), skew matrices, projection onto SO(3)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix [v]x with [v]x @ w == v x w; v (3,) or (N,3) -> (3,3) or (N,3,3)."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the rotation vector w (3,) in radians (Rodrigues' formula)."""
+    w = np.asarray(w, dtype=float)
+    th2 = float(w @ w)
+    W = skew(w)
+    if th2 < 1e-16:
+        return np.eye(3) + W + 0.5 * (W @ W)
+    th = np.sqrt(th2)
+    return np.eye(3) + (np.sin(th) / th) * W + ((1.0 - np.cos(th)) / th2) * (W @ W)
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) in radians of the rotation matrix R; angle in [0, pi]."""
+    R = np.asarray(R, dtype=float)
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = float(np.arctan2(0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]), c))
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-7:
+        return 0.5 * v
+    if th > np.pi - 1e-4:
+        # near pi: axis from the symmetric part, sign from v
+        B = (R + np.eye(3)) / 2.0
+        axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
+        i = int(np.argmax(axis))
+        axis = B[i] / axis[i]
+        axis /= np.linalg.norm(axis)
+        if axis @ v < 0:
+            axis = -axis
+        return th * axis
+    return th / (2.0 * np.sin(th)) * v
+
+
+def nearest_rotation(M: np.ndarray) -> np.ndarray:
+    """The rotation closest to M (3,3) in the Frobenius norm (SVD, det forced to +1)."""
+    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=float))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    return U @ D @ Vt
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """Angle (radians) of the rotation R, accurate near 0 and pi."""
+    R = np.asarray(R, dtype=float)
+    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return float(np.arctan2(s, (np.trace(R) - 1.0) / 2.0))
