@@ -73,8 +73,9 @@ def undistort_normalized(xyd: np.ndarray, dist: np.ndarray, iterations: int = 20
 def _rq(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RQ decomposition M = K @ Q with K upper triangular, positive diagonal."""
     K, Q = scipy.linalg.rq(M)
-    S = np.diag(np.sign(np.diag(K)))
-    S[S == 0] = 1.0
+    sg = np.sign(np.diag(K))
+    sg[sg == 0] = 1.0
+    S = np.diag(sg)
     return K @ S, S @ Q
 
 

@@ -1,0 +1,197 @@
+"""Pose estimation: exact recovery, errors, outliers, covariance, availability (numbers stated)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from jamicbot.geometry import CameraModel, Observation, PoseError, estimate_pose, methods_available
+from jamicbot.geometry.example import example_cameras, example_marks, example_visibility, look_at
+from jamicbot.geometry.pose import METHODS
+from jamicbot.geometry.rotations import exp_so3, rotation_angle
+
+CAMS = example_cameras()
+MARKS = example_marks()
+VIS = example_visibility()
+
+
+def observe(R, t, noise=0.0, rng=None, vis=VIS, cams=CAMS, marks=MARKS):
+    out = []
+    for c, ms in vis.items():
+        uv = cams[c].project(np.array([R @ marks[m] + t for m in ms]))
+        if noise:
+            uv = uv + rng.normal(size=uv.shape) * noise
+        out += [Observation(c, m, u) for m, u in zip(ms, uv)]
+    return out
+
+
+def random_pose(rng, rot=0.15, trans=0.01):
+    return exp_so3(rng.normal(size=3) * rot), rng.normal(size=3) * trans
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_noise_free_recovery_all_methods(seed):
+    rng = np.random.default_rng(seed)
+    R, t = random_pose(rng)
+    obs = observe(R, t)
+    avail = methods_available(CAMS, MARKS, obs)
+    for m in METHODS:
+        assert avail[m]
+        p = estimate_pose(CAMS, MARKS, obs, method=m)
+        assert rotation_angle(p.R.T @ R) < 1e-9 and np.abs(p.t - t).max() < 1e-9, m
+        assert p.method == m and p.rms_px < 1e-6 and p.cov.shape == (6, 6)
+    p = estimate_pose(CAMS, MARKS, obs)
+    assert len(p.used) == 12 and p.rejected == []
+    assert len(estimate_pose(CAMS, MARKS, obs, method="stereo").used) == 6  # S1-S3 in both
+    assert sorted(m for _, m in estimate_pose(CAMS, MARKS, obs, method="nonstereo").used) == sorted(MARKS)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_random_rigs_joint(seed):
+    """Random 2-3 camera rigs around random mark sets: joint recovers the pose exactly."""
+    rng = np.random.default_rng(seed)
+    cams = {}
+    for j in range(rng.integers(2, 4)):
+        az = rng.uniform(-np.pi, np.pi)
+        c = rng.uniform(0.5, 1.5) * np.array([np.sin(az), -np.cos(az), rng.uniform(-0.5, 0.5)])
+        R, t = look_at(c, np.zeros(3))
+        f = rng.uniform(500, 1000)
+        cams[f"c{j}"] = CameraModel(np.array([[f, 0, 320], [0, f, 240], [0, 0, 1]]), [rng.uniform(-0.1, 0), 0, 0, 0], R, t, (640, 480))
+    marks = {f"m{i}": rng.uniform(-0.05, 0.05, 3) for i in range(8)}
+    R, t = random_pose(rng, rot=1.0)
+    vis = {c: list(marks) for c in cams}
+    obs = observe(R, t, cams=cams, marks=marks, vis=vis)
+    p = estimate_pose(cams, marks, obs)
+    assert rotation_angle(p.R.T @ R) < 1e-9 and np.abs(p.t - t).max() < 1e-9
+    # warm start from a perturbed prior
+    prior = estimate_pose(cams, marks, obs)
+    prior.R, prior.t = exp_so3(rng.normal(size=3) * 0.05) @ R, t + rng.normal(size=3) * 0.005
+    p = estimate_pose(cams, marks, obs, prior=prior)
+    assert rotation_angle(p.R.T @ R) < 1e-9 and np.abs(p.t - t).max() < 1e-9
+
+
+def test_joint_beats_linear_baselines():
+    rng = np.random.default_rng(11)
+    err = {m: [] for m in METHODS}
+    for _ in range(150):
+        R, t = random_pose(rng)
+        obs = observe(R, t, 0.3, rng)
+        for m in METHODS:
+            p = estimate_pose(CAMS, MARKS, obs, method=m)
+            err[m].append(rotation_angle(p.R.T @ R))
+    rms = {m: np.sqrt(np.mean(np.square(e))) for m, e in err.items()}
+    assert rms["joint"] < 0.5 * rms["nonstereo-linear"]
+    assert rms["joint"] < 0.5 * rms["stereo-linear"]
+    assert rms["joint"] <= 1.05 * rms["nonstereo"]
+
+
+def test_covariance_matches_monte_carlo():
+    rng = np.random.default_rng(5)
+    R, t = random_pose(rng)
+    errs, covs = [], []
+    for _ in range(300):
+        p = estimate_pose(CAMS, MARKS, observe(R, t, 0.5, rng), pixel_sigma=0.5)
+        errs.append(np.concatenate([p.t - t, -0.5 * np.array([(p.R @ R.T - R @ p.R.T)[i] for i in [(2, 1), (0, 2), (1, 0)]])]))
+        covs.append(p.cov)
+    emp = np.cov(np.array(errs).T)
+    pred = np.mean(covs, axis=0)
+    ratio = np.diag(emp) / np.diag(pred)
+    assert np.all((ratio > 0.7) & (ratio < 1.4)), ratio  # 300 samples: variance known to ~+-20 %
+
+
+def test_outlier_rejected():
+    rng = np.random.default_rng(3)
+    R, t = random_pose(rng)
+    clean = estimate_pose(CAMS, MARKS, observe(R, t, 0.3, np.random.default_rng(9)))
+    obs = observe(R, t, 0.3, np.random.default_rng(9))
+    i = [k for k, o in enumerate(obs) if (o.camera, o.mark) == ("left", "S2")][0]
+    obs[i] = Observation("left", "S2", obs[i].uv + np.array([20.0 * 0.6, 20.0 * 0.8]))
+    p = estimate_pose(CAMS, MARKS, obs)
+    assert p.rejected == [("left", "S2")] and ("left", "S2") not in p.used
+    sd_t = np.sqrt(np.diag(clean.cov)[:3])
+    assert np.all(np.abs(p.t - t) < 4 * sd_t)  # within noise (4 sigma)
+    assert rotation_angle(p.R.T @ R) < 4 * np.sqrt(np.trace(clean.cov[3:, 3:]))
+    assert p.rms_px < 0.6
+    bad = estimate_pose(CAMS, MARKS, obs, method="nonstereo-linear")
+    assert rotation_angle(bad.R.T @ R) > rotation_angle(p.R.T @ R)
+
+
+def test_three_marks_with_prior():
+    rng = np.random.default_rng(4)
+    R, t = random_pose(rng)
+    prior = estimate_pose(CAMS, MARKS, observe(R, t))
+    prior.R, prior.t = exp_so3([0.03, -0.02, 0.04]) @ R, t + [0.004, -0.003, 0.002]
+    for vis in ({"left": ["L1", "S1", "S3"]}, {"left": ["L1", "L2"], "right": ["R1"]}):
+        obs = observe(R, t, vis=vis)
+        assert methods_available(CAMS, MARKS, obs)["joint"] is False
+        assert methods_available(CAMS, MARKS, obs, prior=prior)["joint"] is True
+        with pytest.raises(PoseError, match="no start"):
+            estimate_pose(CAMS, MARKS, obs)
+        p = estimate_pose(CAMS, MARKS, obs, prior=prior)
+        assert rotation_angle(p.R.T @ R) < 1e-8 and np.abs(p.t - t).max() < 1e-9
+
+
+def test_pose_errors():
+    R, t = np.eye(3), np.zeros(3)
+    obs = observe(R, t)
+    with pytest.raises(PoseError, match="unknown pose method"):
+        estimate_pose(CAMS, MARKS, obs, method="magic")
+    with pytest.raises(PoseError, match="unknown camera"):
+        estimate_pose(CAMS, MARKS, obs + [Observation("top", "L1", (1.0, 2.0))])
+    with pytest.raises(PoseError, match="unknown mark"):
+        estimate_pose(CAMS, MARKS, obs + [Observation("left", "X9", (1.0, 2.0))])
+    with pytest.raises(PoseError, match="twice"):
+        estimate_pose(CAMS, MARKS, obs + [obs[0]])
+    with pytest.raises(PoseError, match="no observations"):
+        estimate_pose(CAMS, MARKS, [])
+    # too few marks
+    two = observe(R, t, vis={"left": ["S1", "S2"], "right": ["S1", "S2"]})
+    for m in METHODS:
+        with pytest.raises(PoseError):
+            estimate_pose(CAMS, MARKS, two, method=m)
+    assert not any(methods_available(CAMS, MARKS, two).values())
+    # stereo needs three marks seen by two cameras
+    with pytest.raises(PoseError, match="stereo needs 3"):
+        estimate_pose(CAMS, MARKS, observe(R, t, vis={"left": ["L1", "L2", "S1"], "right": ["S1", "R1"]}), method="stereo")
+    # non-stereo needs non-coplanar marks: only the shared face
+    face = observe(R, t, vis={"left": ["S1", "S2", "S3"], "right": ["S1", "S2", "S3"]})
+    for m in ("nonstereo", "nonstereo-linear"):
+        with pytest.raises(PoseError):
+            estimate_pose(CAMS, MARKS, face, method=m)
+    assert estimate_pose(CAMS, MARKS, face).rms_px < 1e-6  # joint falls back to the stereo start
+    # collinear marks
+    line = {"A": np.array([0.0, -0.05, 0.0]), "B": np.array([0.02, -0.05, 0.0]), "C": np.array([0.05, -0.05, 0.0])}
+    lobs = observe(R, t, vis={"left": list(line), "right": list(line)}, marks=line)
+    for m in METHODS:
+        with pytest.raises(PoseError, match="collinear|6 or more|coplanar"):
+            estimate_pose(CAMS, line, lobs, method=m)
+    prior = estimate_pose(CAMS, MARKS, obs)
+    with pytest.raises(PoseError, match="collinear"):
+        estimate_pose(CAMS, line, lobs, prior=prior)
+
+
+def test_degenerate_view_and_behind():
+    # three marks on a circle, one camera whose centre lies on the cylinder through that circle
+    # (the P3P "danger cylinder"): the pose Jacobian is singular
+    r = 0.04
+    circle = {f"p{i}": np.array([r * np.cos(a), -0.05, r * np.sin(a)]) for i, a in enumerate([0.3, 2.0, 4.0])}
+    Rc, tc = look_at(np.array([r * np.cos(1.3), -0.8, r * np.sin(1.3)]), np.zeros(3))
+    cam = CameraModel(CAMS["left"].K, [], Rc, tc, (640, 480))
+    R, t = np.eye(3), np.zeros(3)
+    obs = observe(R, t, vis={"c": list(circle)}, marks=circle, cams={"c": cam})
+    prior = estimate_pose(CAMS, MARKS, observe(R, t))
+    with pytest.raises(PoseError, match="ill-conditioned"):
+        estimate_pose({"c": cam}, circle, obs, prior=prior)
+    # a mark behind a camera: a camera turned 180 deg about its y axis sees, in pinhole algebra,
+    # the marks behind it at the same pixels as a forward camera would (mirrored)
+    right = CAMS["right"]
+    rear = right.with_pose(np.diag([-1.0, 1, -1]) @ right.R, np.diag([-1.0, 1, -1]) @ right.t)
+    cams = {"left": CAMS["left"], "rear": rear}
+    obs = observe(R, t, vis={"left": VIS["left"]}) + [
+        Observation("rear", m, rear.project(MARKS[m][None])[0]) for m in VIS["right"][:3]]
+    for method in ("joint", "nonstereo", "nonstereo-linear"):
+        with pytest.raises(PoseError, match="behind"):
+            estimate_pose(cams, MARKS, obs, method=method)
+    with pytest.raises(PoseError, match="behind"):
+        estimate_pose(cams, MARKS, obs, prior=prior)
