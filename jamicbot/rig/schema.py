@@ -157,40 +157,83 @@ class RealtimeCfg(Strict):
 
 
 class ReleaseCfg(Strict):
-    """The release disturbance the holder gives the base, in the rack frame."""
+    """The release disturbance the holder gives the robot, in the rack frame.
+
+    At release the twin sets the base's velocity so that the momentum of the whole robot
+    (base plus arm, the arm's joint rates unchanged) equals these values.
+    """
 
     linear_momentum: Vec3 = Field((0.0, 0.0, 0.0), description="N s")
     angular_momentum: Vec3 = Field((0.0, 0.0, 0.0), description="N m s, about the base's centre of mass")
 
 
+SERVO_KIND_DEFAULTS: dict[str, dict[str, float]] = {
+    # a hobby RC servo behind a radio link: a new pulse every 20 ms frame, coarse steps, deadband
+    "rc": {"latency": 0.005, "frame_period": 0.02, "resolution": 0.0016, "deadband": 0.005, "max_speed": 6.0},
+    # a serial-bus servo (DYNAMIXEL, Feetech): goal written straight away, 4096 steps a turn
+    "bus": {"latency": 0.002, "frame_period": 0.0, "resolution": 0.00153, "deadband": 0.0, "max_speed": 6.0},
+}
+
+
 class ServoModelCfg(Strict):
+    """The servo model of every arm joint in the twin.
+
+    A command waits for the next command frame (``frame_period``; 0 = none), then ``latency``;
+    the goal is rounded to ``resolution``. The servo applies ``kp * e - kv * qd`` (e = goal - q,
+    taken as 0 inside the ``deadband``), limited by a DC-motor envelope: ``max_torque`` at stall,
+    falling linearly to 0 at ``max_speed``. Unset fields take the defaults of ``kind``
+    (``SERVO_KIND_DEFAULTS``).
+    """
+
     kind: Literal["rc", "bus"] = "rc"
-    latency: NonNegative = Field(0.02, description="command latency, s")
-    max_speed: Positive = Field(6.0, description="rad/s")
-    max_torque: Positive = Field(0.5, description="N m")
+    latency: NonNegative = Field(0.005, description="command latency after the frame, s")
+    frame_period: NonNegative = Field(0.02, description="command frame period (rc: 20 ms pulse frames), s; 0 = none")
+    resolution: NonNegative = Field(0.0016, description="goal position step, rad; 0 = exact")
+    deadband: NonNegative = Field(0.005, description="position error the servo ignores, rad")
+    max_speed: Positive = Field(6.0, description="no-load speed, rad/s")
+    max_torque: Positive = Field(0.5, description="stall torque, N m")
     kp: Positive = Field(4.0, description="position gain, N m/rad")
     kv: NonNegative = Field(0.05, description="velocity damping, N m s/rad")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _kind_defaults(cls, data: object) -> object:
+        if isinstance(data, dict):
+            kind = data.get("kind", "rc")
+            preset = SERVO_KIND_DEFAULTS.get(kind) if isinstance(kind, str) else None
+            if preset is not None:
+                data = {**preset, **data}
+        return data
+
 
 class SimCameraRenderCfg(Strict):
+    """How the twin draws camera frames: dots on a dark background, seen through each camera model."""
+
     background: int = Field(25, ge=0, le=255)
     mark_level: int = Field(230, ge=0, le=255)
+    silhouette: int = Field(12, ge=0, le=255, description="grey levels the base box adds over the background; 0 = not drawn")
     blur_px: NonNegative = Field(0.8, description="Gaussian blur sigma, px")
     noise: NonNegative = Field(2.0, description="grey-level noise sigma")
+    max_view_angle: Positive = Field(1.309, le=1.5708, description="a mark is visible while the angle between its "
+                                     "normal and the direction to the camera is below this, rad (75 deg)")
+    fade_angle: NonNegative = Field(0.1745, description="brightness fades to 0 over this last part of the view angle, rad")
     seed: int = 0
 
 
 class TwinCfg(Strict):
     """The physics twin used by bench runs and `sim` devices."""
 
-    timestep: Positive = Field(0.001, description="physics step, s")
+    timestep: Positive = Field(0.001, le=0.01, description="physics step, s")
+    integrator: Literal["RK4", "implicitfast"] = Field("RK4", description="MuJoCo integrator")
     gravity: Real = Field(9.81, description="before drop-start, m/s^2 along -z of the rack")
     holder: Frame = Field(Frame(), description="base pose while held, rack frame")
+    holder_timeconst: Positive = Field(0.005, description="stiffness of the holder weld as a time constant, s")
     drop_start: NonNegative = Field(1.0, description="drop-start fires this long after arming, s")
     release_delay: NonNegative = Field(0.03, description="holder opens this long after it is commanded, s")
     release: ReleaseCfg = ReleaseCfg()
     servo: ServoModelCfg = ServoModelCfg()
     render: SimCameraRenderCfg = SimCameraRenderCfg()
+    history: Positive = Field(0.5, description="state history kept for time-stamped frames and truth, s")
     calibration_error_px: NonNegative = Field(0.0, description="perturb the cameras the loop believes in, px RMS")
 
 

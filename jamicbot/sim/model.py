@@ -1,0 +1,154 @@
+"""The MuJoCo model of robot and rack, generated from the rig file (the one source of truth).
+
+Frames: the MuJoCo world is the rack frame (z up). Body ``base`` is the base frame (its origin
+at the base's centre, axes along its faces) on a free joint; bodies ``link_<joint>`` are the
+joint frames of the arm chain. Inertials are explicit (the rig's mass, centre of mass and full
+inertia tensor); geoms are for looks and occlusion only and collide with nothing. The holder is
+a weld equality ``holder`` from the base to the world at the rig's holder pose; the target is the
+world site ``target``. Each arm joint has a motor actuator (torque, N m) fed by the servo models.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from xml.sax.saxutils import quoteattr
+
+import mujoco
+import numpy as np
+
+from ..rig.schema import Rig
+
+
+def _v(x) -> str:
+    return " ".join(f"{float(c):.17g}" for c in np.ravel(x))
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(R, dtype=float).ravel())
+    return q
+
+
+def _inertial(mass, com, inertia) -> str:
+    ixx, iyy, izz, ixy, ixz, iyz = (list(inertia) + [0.0, 0.0, 0.0])[:6]
+    return (f'<inertial pos="{_v(com)}" mass="{float(mass):.17g}" '
+            f'fullinertia="{_v([ixx, iyy, izz, ixy, ixz, iyz])}"/>')
+
+
+def mjcf(rig: Rig) -> str:
+    """MJCF XML text of the rig's robot, holder and target."""
+    tw = rig.twin
+    base = rig.base
+    holder_R = tw.holder.rotation.as_matrix()
+    lines = [
+        '<mujoco model="jamicbot-twin">',
+        '  <compiler angle="radian" autolimits="true"/>',
+        f'  <option timestep="{tw.timestep:.17g}" integrator="{tw.integrator}" gravity="0 0 {-tw.gravity:.17g}">',
+        '    <flag contact="disable"/>',
+        '  </option>',
+        '  <default><geom contype="0" conaffinity="0" group="1"/><joint damping="0" armature="0"/></default>',
+        '  <worldbody>',
+    ]
+    if rig.target.position is not None:
+        lines.append(f'    <site name="target" pos="{_v(rig.target.position)}" size="0.005"/>')
+    lines += [
+        f'    <body name="base" pos="{_v(tw.holder.xyz)}" quat="{_v(_quat(holder_R))}">',
+        '      <freejoint name="base"/>',
+        '      ' + _inertial(base.mass, base.com, base.inertia),
+        f'      <geom name="base" type="box" size="{_v(np.asarray(base.size) / 2)}" rgba="0.7 0.7 0.75 1"/>',
+    ]
+    for m in base.marks:
+        lines.append(f'      <site name={quoteattr("mark_" + m.name)} pos="{_v(m.position)}" size="{m.radius:.17g}"/>')
+    joints = rig.arm.joints
+    indent = "      "
+    for i, j in enumerate(joints):
+        R = j.origin.rotation.as_matrix()
+        end = np.asarray(joints[i + 1].origin.xyz if i + 1 < len(joints) else rig.arm.tip, dtype=float)
+        lines.append(f'{indent}<body name={quoteattr("link_" + j.name)} pos="{_v(j.origin.xyz)}" quat="{_v(_quat(R))}">')
+        indent += "  "
+        lo, hi = j.limits
+        lines.append(f'{indent}<joint name={quoteattr(j.name)} type="hinge" axis="{_v(j.axis)}" range="{lo:.17g} {hi:.17g}"/>')
+        lines.append(indent + _inertial(j.link.mass, j.link.com, j.link.inertia))
+        if np.linalg.norm(end) > 1e-6:
+            lines.append(f'{indent}<geom name={quoteattr("link_" + j.name)} type="capsule" fromto="0 0 0 {_v(end)}" '
+                         f'size="{j.link.radius:.17g}" rgba="0.3 0.3 0.35 1"/>')
+        else:
+            lines.append(f'{indent}<geom name={quoteattr("link_" + j.name)} type="sphere" size="{j.link.radius:.17g}"/>')
+    lines.append(f'{indent}<site name="tip" pos="{_v(rig.arm.tip)}" size="0.004"/>')
+    for _ in joints:
+        indent = indent[:-2]
+        lines.append(f"{indent}</body>")
+    lines += [
+        '    </body>',
+        '  </worldbody>',
+        '  <equality>',
+        f'    <weld name="holder" body1="base" solref="{max(tw.holder_timeconst, 2 * tw.timestep):.17g} 1"/>',
+        '  </equality>',
+        '  <actuator>',
+    ]
+    torque = tw.servo.max_torque
+    for j in joints:
+        lines.append(f'    <motor name={quoteattr(j.name)} joint={quoteattr(j.name)} gear="1" '
+                     f'ctrlrange="{-torque:.17g} {torque:.17g}"/>')
+    lines += ['  </actuator>', '</mujoco>']
+    return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class TwinModel:
+    """The compiled model and the indices the twin uses."""
+
+    model: mujoco.MjModel
+    base_body: int
+    link_bodies: tuple[int, ...]
+    robot_bodies: tuple[int, ...]  # base and links, in tree order
+    hinge_qpos: np.ndarray  # qpos addresses of the arm joints
+    hinge_dof: np.ndarray  # qvel addresses of the arm joints
+    tip_site: int
+    target_site: int | None
+    holder_eq: int
+
+
+def build_model(rig: Rig) -> TwinModel:
+    """Compile the rig's MJCF into a MuJoCo model."""
+    m = mujoco.MjModel.from_xml_string(mjcf(rig))
+    base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base")
+    links = tuple(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link_" + j.name) for j in rig.arm.joints)
+    jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in rig.arm.joints]
+    target = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "target")
+    return TwinModel(
+        model=m,
+        base_body=base,
+        link_bodies=links,
+        robot_bodies=(base, *links),
+        hinge_qpos=np.array([m.jnt_qposadr[j] for j in jids]),
+        hinge_dof=np.array([m.jnt_dofadr[j] for j in jids]),
+        tip_site=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip"),
+        target_site=target if target >= 0 else None,
+        holder_eq=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "holder"),
+    )
+
+
+def momentum_matrix(tm: TwinModel, d: mujoco.MjData, about: np.ndarray) -> np.ndarray:
+    """The 6 x nv matrix A with [linear momentum (N s); angular momentum about ``about`` (N m s)]
+    = A @ qvel, world frame. Needs the kinematics and com positions of ``d`` up to date."""
+    m = tm.model
+    A = np.zeros((6, m.nv))
+    jp = np.zeros((3, m.nv))
+    jr = np.zeros((3, m.nv))
+    for b in tm.robot_bodies:
+        mujoco.mj_jacBodyCom(m, d, jp, jr, b)
+        mass = m.body_mass[b]
+        Rb = d.ximat[b].reshape(3, 3)
+        Iw = Rb @ np.diag(m.body_inertia[b]) @ Rb.T
+        r = d.xipos[b] - about
+        A[:3] += mass * jp
+        A[3:] += Iw @ jr + mass * np.cross(r, jp, axisb=0, axisc=0)
+    return A
+
+
+def system_com(tm: TwinModel, d: mujoco.MjData) -> np.ndarray:
+    """Centre of mass of base plus arm, world frame (m)."""
+    b = list(tm.robot_bodies)
+    mass = tm.model.body_mass[b]
+    return (mass[:, None] * d.xipos[b]).sum(axis=0) / mass.sum()

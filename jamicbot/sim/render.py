@@ -1,0 +1,280 @@
+"""Synthetic camera frames of the twin: round marks seen through each calibrated camera model.
+
+Each mark is a disc of its physical radius on a face of the base box (or on the target). Its
+image is the ellipse the camera model maps the disc to (the projection's Jacobian at the mark
+centre, distortion included), with an error-function edge of the optical blur plus the pixel's
+own width, so the brightness centroid lands on ``CameraModel.project`` of the mark centre.
+A mark is visible when
+
+- the angle between its outward normal and the direction to the camera is below
+  ``max_view_angle`` (its brightness fades to zero over the last ``fade_angle``, like a face
+  turning away),
+- it projects inside the image, in front of the camera,
+- the segment from the mark to the camera centre misses the base box and the arm's capsules.
+
+Frames are grey uint8: a background level with seeded noise (drawn once per camera, shifted
+from frame to frame), the base's silhouette faintly brighter, and the marks. Only patches
+around the marks and the silhouette are touched, so a 640x480 frame takes well under 1 ms.
+Frames: mark positions in the base frame (target marks in the rack frame); rack = world.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.special import erfc
+
+from ..geometry import CameraModel
+from ..rig.schema import MarkCfg, Rig, SimCameraRenderCfg
+
+_NOISE_PAD = 64  # pixels of extra noise field around the image, for per-frame shifts
+_SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class SceneState:
+    """Where things are at one instant, rack frame: base pose (X = base_R @ a + base_t) and the
+    arm's capsules as (n, 2, 3) end points (m) with radii (n,) (m)."""
+
+    base_R: np.ndarray
+    base_t: np.ndarray
+    capsules: np.ndarray
+    capsule_radii: np.ndarray
+
+
+@dataclass(frozen=True)
+class MarkSet:
+    """Marks of one body: names, centres (n,3) and unit normals (n,3) in the body frame, radii (n,) m."""
+
+    names: tuple[str, ...]
+    position: np.ndarray
+    normal: np.ndarray
+    radius: np.ndarray
+
+    @classmethod
+    def from_cfg(cls, marks: Sequence[MarkCfg]) -> "MarkSet":
+        return cls(
+            tuple(m.name for m in marks),
+            np.array([m.position for m in marks], dtype=float).reshape(-1, 3),
+            np.array([m.normal for m in marks], dtype=float).reshape(-1, 3),
+            np.array([m.radius for m in marks], dtype=float),
+        )
+
+
+@dataclass(frozen=True)
+class MarkView:
+    """Marks as one camera sees them: pixel centres (n,2), visibility (n,) bool, brightness
+    scale (n,) in [0, 1], and view angle (n,) rad."""
+
+    names: tuple[str, ...]
+    uv: np.ndarray
+    visible: np.ndarray
+    fade: np.ndarray
+    angle: np.ndarray
+
+
+def _segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Distances (n, k) between segments p0->p1 (n,3) and q0->q1 (k,3)."""
+    d1 = (p1 - p0)[:, None, :]
+    d2 = (q1 - q0)[None, :, :]
+    r = p0[:, None, :] - q0[None, :, :]
+    a = (d1 * d1).sum(-1)
+    e = (d2 * d2).sum(-1)
+    f = (d2 * r).sum(-1)
+    c = (d1 * r).sum(-1)
+    b = (d1 * d2).sum(-1)
+    den = a * e - b * b
+    safe = np.where(den > 1e-18, den, 1.0)
+    s = np.where(den > 1e-18, np.clip((b * f - c * e) / safe, 0.0, 1.0), 0.0)
+    e_safe = np.where(e > 1e-18, e, 1.0)
+    t = np.where(e > 1e-18, (b * s + f) / e_safe, 0.0)
+    a_safe = np.where(a > 1e-18, a, 1.0)
+    s = np.where(t < 0.0, np.clip(-c / a_safe, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a_safe, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    diff = p0[:, None, :] + s[..., None] * d1 - (q0[None, :, :] + t[..., None] * d2)
+    return np.sqrt((diff * diff).sum(-1))
+
+
+def _hits_box(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(n,) bool: segment p0->p1 (n,3, box frame) passes through the box |x| <= half."""
+    d = p1 - p0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        ta = (-half - p0) * inv
+        tb = (half - p0) * inv
+    tmin = np.where(np.isfinite(ta), np.minimum(ta, tb), np.where(np.abs(p0) <= half, -np.inf, np.inf))
+    tmax = np.where(np.isfinite(ta), np.maximum(ta, tb), np.where(np.abs(p0) <= half, np.inf, -np.inf))
+    t_in = np.max(tmin, axis=1)
+    t_out = np.min(tmax, axis=1)
+    return (t_in < t_out) & (t_out > 0.0) & (t_in < 1.0)
+
+
+def _face_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (n,3) spanning the plane normal to each n (n,3)."""
+    helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    e1 = np.cross(n, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(n, e1)
+
+
+class Renderer:
+    """Draws frames and answers visibility for the rig's cameras (``cameras``: the true models)."""
+
+    def __init__(self, rig: Rig, cameras: Mapping[str, CameraModel], cfg: SimCameraRenderCfg | None = None) -> None:
+        self.cfg = cfg or rig.twin.render
+        self.cameras = dict(cameras)
+        self.base_marks = MarkSet.from_cfg(rig.base.marks)
+        self.target_marks = MarkSet.from_cfg(rig.target.marks)
+        self.box_half = np.asarray(rig.base.size, dtype=float) / 2
+        self.sizes = {c.name: (c.width, c.height) for c in rig.cameras}
+        self._cos_max = math.cos(self.cfg.max_view_angle)
+        rng = np.random.default_rng(self.cfg.seed)
+        self._noise: dict[str, np.ndarray] = {}
+        for name in sorted(self.sizes):
+            w, h = self.sizes[name]
+            field = self.cfg.background + self.cfg.noise * rng.standard_normal((h + _NOISE_PAD, w + _NOISE_PAD))
+            self._noise[name] = np.clip(np.rint(field), 0, 255).astype(np.uint8)
+        self._rng = rng
+
+    # -- geometry -------------------------------------------------------------------------------
+
+    def _world_marks(self, s: SceneState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+        """All marks in the rack frame: centres, normals, radii, on-base flags, names."""
+        bm, tm = self.base_marks, self.target_marks
+        p = np.vstack([bm.position @ s.base_R.T + s.base_t, tm.position])
+        n = np.vstack([bm.normal @ s.base_R.T, tm.normal])
+        on_base = np.r_[np.ones(len(bm.names), bool), np.zeros(len(tm.names), bool)]
+        return p, n, np.r_[bm.radius, tm.radius], on_base, bm.names + tm.names
+
+    def view(self, camera: str, s: SceneState) -> MarkView:
+        """Every mark (base marks first, then target marks) as ``camera`` sees it in state ``s``."""
+        cam = self.cameras[camera]
+        p, n, _, _, names = self._world_marks(s)
+        return self._view(cam, camera, p, n, names, s)
+
+    def _view(self, cam: CameraModel, camera: str, p, n, names, s: SceneState) -> MarkView:
+        to_cam = cam.center - p
+        dist = np.linalg.norm(to_cam, axis=1)
+        cosang = (n * to_cam).sum(axis=1) / dist
+        angle = np.arccos(np.clip(cosang, -1.0, 1.0))
+        front = cam.depth(p) > 1e-6
+        uv = np.full((len(p), 2), np.nan)
+        if front.any():
+            uv[front] = cam.project(p[front])
+        w, h = self.sizes[camera]
+        inside = front & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+        facing = cosang > self._cos_max
+        ok = inside & facing
+        if ok.any():
+            start = p + 1e-4 * n
+            end = np.broadcast_to(cam.center, p.shape)
+            blocked = _hits_box((start - s.base_t) @ s.base_R, (end - s.base_t) @ s.base_R, self.box_half)
+            if len(s.capsules):
+                dmin = _segment_distances(start, end, s.capsules[:, 0], s.capsules[:, 1])
+                blocked |= (dmin < s.capsule_radii[None, :]).any(axis=1)
+            ok &= ~blocked
+        fa = self.cfg.fade_angle
+        fade = np.clip((self.cfg.max_view_angle - angle) / fa, 0.0, 1.0) if fa > 0 else np.ones(len(p))
+        return MarkView(names, uv, ok, np.where(ok, fade, 0.0), angle)
+
+    def visible(self, camera: str, s: SceneState) -> list[str]:
+        """Names of the base marks ``camera`` sees in state ``s``."""
+        v = self.view(camera, s)
+        nb = len(self.base_marks.names)
+        return [name for name, ok in zip(v.names[:nb], v.visible[:nb]) if ok]
+
+    # -- drawing --------------------------------------------------------------------------------
+
+    def render(self, camera: str, s: SceneState, frame_index: int = 0) -> np.ndarray:
+        """A uint8 grey image (height, width) of ``camera``'s view of state ``s``.
+        ``frame_index`` picks the noise shift (deterministic for a given seed)."""
+        cam = self.cameras[camera]
+        w, h = self.sizes[camera]
+        noise = self._noise[camera]
+        ox, oy = self._shift(camera, frame_index)
+        img = noise[oy:oy + h, ox:ox + w].copy()
+        cfg = self.cfg
+        if cfg.silhouette > 0:
+            self._silhouette(img, cam, s)
+        p, n, radius, on_base, names = self._world_marks(s)
+        v = self._view(cam, camera, p, n, names, s)
+        idx = np.flatnonzero(v.visible & (v.fade > 0))
+        if len(idx) == 0:
+            return img
+        # ellipse of each disc: Jacobian of the projection over the face plane at the centre
+        e1, e2 = _face_basis(n[idx])
+        hstep = radius[idx, None]
+        pts = np.concatenate([p[idx] + hstep * e1, p[idx] - hstep * e1, p[idx] + hstep * e2, p[idx] - hstep * e2])
+        q = cam.project(pts).reshape(4, len(idx), 2)
+        J = np.stack([(q[0] - q[1]) / (2 * hstep), (q[2] - q[3]) / (2 * hstep)], axis=2)  # (m, 2, 2) px per m
+        sigma = math.sqrt(cfg.blur_px ** 2 + 1.0 / 12.0)
+        for row, i in enumerate(idx):
+            base_level = cfg.background + (cfg.silhouette if on_base[i] else 0)
+            self._disc(img, v.uv[i], J[row], radius[i], sigma, v.fade[i] * (cfg.mark_level - base_level))
+        return img
+
+    def _shift(self, camera: str, frame_index: int) -> tuple[int, int]:
+        k = (frame_index * 2654435761 + zlib.crc32(camera.encode()) * 40503 + self.cfg.seed * 97) & 0xFFFFFFFF
+        return int(k % _NOISE_PAD), int((k // _NOISE_PAD) % _NOISE_PAD)
+
+    @staticmethod
+    def _disc(img: np.ndarray, uv: np.ndarray, J: np.ndarray, r: float, sigma: float, gain: float) -> None:
+        h, w = img.shape
+        smax = np.linalg.svd(J, compute_uv=False)[0] * r
+        half = int(math.ceil(smax + 3.0 * sigma + 1.0))
+        u0, v0 = int(round(uv[0])), int(round(uv[1]))
+        x0, x1 = max(u0 - half, 0), min(u0 + half + 1, w)
+        y0, y1 = max(v0 - half, 0), min(v0 + half + 1, h)
+        if x0 >= x1 or y0 >= y1:
+            return
+        xs = np.arange(x0, x1, dtype=float) - uv[0]
+        ys = np.arange(y0, y1, dtype=float) - uv[1]
+        Ji = np.linalg.inv(J)  # px -> m on the face
+        dx, dy = np.meshgrid(xs, ys)
+        s1 = Ji[0, 0] * dx + Ji[0, 1] * dy
+        s2 = Ji[1, 0] * dx + Ji[1, 1] * dy
+        rho = np.sqrt(s1 * s1 + s2 * s2)
+        rs = np.maximum(rho, 1e-12)
+        g1 = (Ji[0, 0] * s1 + Ji[1, 0] * s2) / rs
+        g2 = (Ji[0, 1] * s1 + Ji[1, 1] * s2) / rs
+        grad = np.sqrt(g1 * g1 + g2 * g2)  # m per px along the radial direction
+        d_px = (rho - r) / np.maximum(grad, 1e-12)
+        a = 0.5 * erfc(d_px / (_SQRT2 * sigma))
+        patch = img[y0:y1, x0:x1]
+        patch[...] = np.clip(patch + gain * a + 0.5, 0, 255).astype(np.uint8)
+
+    def _silhouette(self, img: np.ndarray, cam: CameraModel, s: SceneState) -> None:
+        """Brighten the base box's outline (the convex hull of its projected corners) and the arm."""
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * self.box_half
+        X = corners @ s.base_R.T + s.base_t
+        caps = s.capsules.reshape(-1, 3)
+        if cam.depth(np.vstack([X, caps])).min() <= 1e-3:
+            return
+        box = cam.project(X)
+        ends = cam.project(caps) if len(caps) else np.zeros((0, 2))
+        f = cam.K[0, 0]
+        depth = cam.depth(caps) if len(caps) else np.zeros(0)
+        allpts = np.vstack([box, ends])
+        pad = 2 + (int(f * s.capsule_radii.max() / depth.min()) if len(caps) else 0)
+        h, w = img.shape
+        x0 = max(int(math.floor(allpts[:, 0].min())) - pad, 0)
+        y0 = max(int(math.floor(allpts[:, 1].min())) - pad, 0)
+        x1 = min(int(math.ceil(allpts[:, 0].max())) + pad + 1, w)
+        y1 = min(int(math.ceil(allpts[:, 1].max())) + pad + 1, h)
+        if x0 >= x1 or y0 >= y1:
+            return
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        off = np.array([x0, y0], dtype=float)
+        hull = cv2.convexHull(np.rint(box - off).astype(np.int32))
+        cv2.fillConvexPoly(mask, hull, 1)
+        for k in range(len(s.capsules)):
+            a, b = ends[2 * k] - off, ends[2 * k + 1] - off
+            thick = max(1, int(round(2 * f * s.capsule_radii[k] / depth[2 * k: 2 * k + 2].mean())))
+            cv2.line(mask, (int(round(a[0])), int(round(a[1]))), (int(round(b[0])), int(round(b[1]))), 1, thick)
+        roi = img[y0:y1, x0:x1]
+        cv2.add(roi, np.full_like(roi, self.cfg.silhouette), dst=roi, mask=mask)

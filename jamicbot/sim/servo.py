@@ -1,0 +1,69 @@
+"""Servo models of the arm joints: what a hobby RC servo or a serial-bus servo does with a goal.
+
+A goal commanded at time t takes effect at the next command frame (RC: a new pulse every
+``frame_period`` s; bus: straight away) plus ``latency``, rounded to ``resolution``. Each
+physics step the servo applies
+
+    tau = kp * e - kv * qd,   e = goal - q   (e = 0 inside the deadband),
+
+limited by a DC motor's torque-speed envelope: ``max_torque`` at stall, falling linearly to
+zero at ``max_speed`` in the direction of motion (braking torque up to ``max_torque``).
+Angles in radians (arm convention), times in seconds on the twin's clock, torques in N m.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..rig.schema import ServoModelCfg
+
+
+class ServoBank:
+    """The servos of all arm joints, one kind and one set of parameters.
+
+    ``t0`` is the time origin of the command frames; ``q0`` (rad) the initial goal.
+    """
+
+    def __init__(self, cfg: ServoModelCfg, limits: np.ndarray, q0: np.ndarray, t0: float) -> None:
+        self.cfg = cfg
+        self.limits = np.asarray(limits, dtype=float).reshape(-1, 2)
+        self.t0 = float(t0)
+        self.goal = self._shape(np.asarray(q0, dtype=float))
+        self.torque_on = True
+        self._pending: deque[tuple[float, np.ndarray]] = deque()
+
+    def _shape(self, q: np.ndarray) -> np.ndarray:
+        q = np.clip(q, self.limits[:, 0], self.limits[:, 1])
+        r = self.cfg.resolution
+        return np.round(q / r) * r if r > 0 else q.copy()
+
+    def effective_time(self, t: float) -> float:
+        """When a goal commanded at ``t`` (s) reaches the servo (s)."""
+        f = self.cfg.frame_period
+        if f > 0:
+            t = self.t0 + math.ceil((t - self.t0) / f - 1e-9) * f
+        return t + self.cfg.latency
+
+    def command(self, t: float, q: np.ndarray) -> None:
+        """Goal angles ``q`` (rad) commanded at time ``t`` (s)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != self.goal.shape or not np.all(np.isfinite(q)):
+            raise ValueError(f"expected {self.goal.shape[0]} finite joint angles, got {q!r}")
+        self._pending.append((self.effective_time(t), self._shape(q)))
+
+    def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Joint torques (N m) at time ``t`` (s) for angles ``q`` (rad) and rates ``qd`` (rad/s)."""
+        while self._pending and self._pending[0][0] <= t + 1e-12:
+            self.goal = self._pending.popleft()[1]
+        if not self.torque_on:
+            return np.zeros_like(q)
+        c = self.cfg
+        e = self.goal - q
+        if c.deadband > 0:
+            e = np.where(np.abs(e) < c.deadband, 0.0, e)
+        tau = c.kp * e - c.kv * qd
+        s = qd / c.max_speed
+        return np.clip(tau, -c.max_torque * np.clip(1.0 + s, 0.0, 1.0), c.max_torque * np.clip(1.0 - s, 0.0, 1.0))
