@@ -149,6 +149,7 @@ class Twin:
                 mujoco.mj_step(m, d)
                 self._k += 1
                 self._store()
+            self._events(self.t)
 
     def sync(self) -> float:
         """Advance to the clock's present time; returns it."""
@@ -191,6 +192,7 @@ class Twin:
             self.advance_to(min(t, self.clock.now()))
             if self._drop_req is None:
                 self._drop_req = max(float(t), self.t)
+            self._events(self.t)
 
     @property
     def drop_start_time(self) -> float | None:
@@ -204,6 +206,7 @@ class Twin:
             self.advance_to(min(t, self.clock.now()))
             if self._release_req is None:
                 self._release_req = max(float(t) + self.rig.twin.release_delay, self.t)
+            self._events(self.t)
 
     @property
     def release_time(self) -> float | None:

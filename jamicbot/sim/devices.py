@@ -1,0 +1,164 @@
+"""`sim` device backends bound to the physics twin (``ctx.twin``).
+
+Every call advances the twin to the clock's present time first, so these devices behave the
+same on the wall clock and on a virtual clock.
+
+- ``SimCamera``: a paced camera whose frame k at t0 + k/fps is the twin's view at that time.
+- ``SimActuator``: goals go into the twin's servo models; ``read`` gives the joint angles
+  (rounded to the servo's resolution). ``has_feedback`` is True for bus servos; RC servos
+  report no feedback on real hardware, but the twin still answers ``read``.
+- ``SimTrigger``: ``drop_start`` schedules drop-start ``rig.twin.drop_start`` s after enable and
+  fires then; ``holder_release`` fires when the twin's holder has opened.
+- ``SimHolder``: ``release`` commands the twin's holder open.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..devices.base import HolderOutput, JointActuator, TriggerEvent, TriggerInput
+from ..devices.errors import DeviceError, DeviceNotFound
+from ..devices.jointmap import JointMap
+from ..devices.paced import PacedCamera
+from .twin import Twin
+
+
+def _twin(ctx, name: str) -> Twin:
+    if getattr(ctx, "twin", None) is None:
+        raise DeviceError("a sim device needs the physics twin; build devices with a BuildContext(twin=Twin(rig, clock))", name)
+    return ctx.twin
+
+
+class SimCamera(PacedCamera):
+    """Frames rendered by the twin through this camera's true model."""
+
+    backend = "sim"
+
+    def __init__(self, name: str, twin: Twin, width: int, height: int, fps: float) -> None:
+        super().__init__(name, width, height, fps, twin.clock)
+        self.twin = twin
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "SimCamera":
+        return cls(name, _twin(ctx, name), cfg.width, cfg.height, cfg.fps)
+
+    def _open(self) -> None:
+        if self.name not in self.twin.cameras:
+            raise DeviceNotFound(f"no camera {self.name!r} in the twin's calibration", self.name)
+        size = self.twin.renderer.sizes.get(self.name)
+        if size != (self.width, self.height):
+            raise DeviceError(f"size {self.width}x{self.height} differs from the twin's {size}", self.name)
+
+    def _frame(self, k: int, t: float, skipped: int) -> np.ndarray:
+        return self.twin.render(self.name, t)
+
+    def describe(self) -> str:
+        return f"sim {self.width}x{self.height} @ {self.fps:g} Hz"
+
+
+class SimActuator(JointActuator):
+    """Joint goals into the twin's servo models."""
+
+    backend = "sim"
+
+    def __init__(self, name: str, twin: Twin, joint_names: Sequence[str], limits: np.ndarray) -> None:
+        super().__init__(name, joint_names, limits, twin.clock)
+        self.twin = twin
+
+    @property
+    def has_feedback(self) -> bool:  # type: ignore[override]
+        return self.twin.rig.twin.servo.kind == "bus"
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "SimActuator":
+        twin = _twin(ctx, name)
+        jm = JointMap.from_rig(cfg, ctx.rig.arm)
+        return cls(name, twin, jm.names, jm.limits)
+
+    def _enable(self) -> None:
+        self.twin.set_torque(True)
+
+    def _disable(self) -> None:
+        self.twin.set_joint_goals(self.twin.joint_positions())
+
+    def _write(self, q: np.ndarray) -> None:
+        self.twin.set_joint_goals(q)
+
+    def read(self) -> np.ndarray:
+        q = self.twin.joint_positions()
+        r = self.twin.rig.twin.servo.resolution
+        return np.round(q / r) * r if r > 0 else q
+
+    def set_torque(self, on: bool) -> None:
+        self.twin.set_torque(on)
+
+    def describe(self) -> str:
+        s = self.twin.rig.twin.servo
+        return f"sim {len(self.joint_names)} {s.kind} servos, latency {s.latency * 1e3:.0f} ms"
+
+
+class SimTrigger(TriggerInput):
+    """Drop-start or holder-release of the twin (by the trigger's role name)."""
+
+    backend = "sim"
+
+    def __init__(self, name: str, twin: Twin, role: str) -> None:
+        if role not in ("drop_start", "holder_release"):
+            raise DeviceError(f"a sim trigger is drop_start or holder_release, not {role!r}", name)
+        super().__init__(name, twin.clock)
+        self.twin = twin
+        self.role = role
+        self._fired = False
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "SimTrigger":
+        return cls(name, _twin(ctx, name), name)
+
+    def _arm(self) -> None:
+        self._fired = False
+        if self.role == "drop_start" and self.twin.drop_start_time is None:
+            self.twin.schedule_drop_start(self.clock.now() + self.twin.rig.twin.drop_start)
+
+    def _due(self) -> float | None:
+        return self.twin.drop_start_time if self.role == "drop_start" else self.twin.release_time
+
+    def _poll(self) -> list[TriggerEvent]:
+        now = self.twin.sync()
+        t = self._due()
+        if t is not None and t <= now and not self._fired:
+            self._fired = True
+            return [TriggerEvent(self.name, t, now - t, f"twin {self.role.replace('_', '-')}")]
+        return []
+
+    def _wait(self, timeout: float) -> None:
+        now = self.clock.now()
+        t = self._due()
+        end = now + timeout
+        self.clock.sleep_until(min(end, t) if t is not None and t > now else min(end, now + 0.005))
+
+    def describe(self) -> str:
+        if self.role == "drop_start":
+            return f"sim drop-start {self.twin.rig.twin.drop_start:g} s after enable"
+        return "sim holder-release (when the twin's holder opens)"
+
+
+class SimHolder(HolderOutput):
+    """Opens the twin's holder."""
+
+    backend = "sim"
+
+    def __init__(self, name: str, twin: Twin) -> None:
+        super().__init__(name, twin.clock)
+        self.twin = twin
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "SimHolder":
+        return cls(name, _twin(ctx, name))
+
+    def _release(self) -> None:
+        self.twin.command_release(self.clock.now())
+
+    def describe(self) -> str:
+        return f"sim holder, opens {self.twin.rig.twin.release_delay * 1e3:.0f} ms after the command"
