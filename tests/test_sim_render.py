@@ -1,0 +1,139 @@
+"""Rendered frames: marks land where the camera models project them; visibility, occlusion,
+fading, noise and the believed calibration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from jamicbot.clock import VirtualClock
+from jamicbot.rig.types import rpy_matrix
+from jamicbot.sim import Twin
+from jamicbot.sim.render import Renderer, SceneState
+
+from sim_helpers import bench_rig
+
+CLEAN = {"noise": 0.0, "silhouette": 0, "blur_px": 0.8}
+
+
+def _scene(R, t, capsules=np.zeros((0, 2, 3)), radii=np.zeros(0)):
+    return SceneState(np.asarray(R, float), np.asarray(t, float), np.asarray(capsules, float), np.asarray(radii, float))
+
+
+def _centroid(img, uv, background, half=7):
+    u0, v0 = int(round(uv[0])), int(round(uv[1]))
+    win = img[v0 - half:v0 + half + 1, u0 - half:u0 + half + 1].astype(float) - background
+    win[win < 0] = 0
+    ys, xs = np.mgrid[v0 - half:v0 + half + 1, u0 - half:u0 + half + 1]
+    return np.array([(win * xs).sum() / win.sum(), (win * ys).sum() / win.sum()])
+
+
+@settings(max_examples=25, deadline=None)
+@given(rpy=st.tuples(*[st.floats(-0.35, 0.35)] * 3), xyz=st.tuples(*[st.floats(-0.04, 0.04)] * 3))
+def test_mark_centroids_match_the_camera_projection(rpy, xyz):
+    rig = bench_rig(render=CLEAN)
+    twin = Twin(rig, VirtualClock())
+    r = twin.renderer
+    s = _scene(rpy_matrix(rpy), xyz)
+    worst = 0.0
+    for name, cam in twin.cameras.items():
+        img = r.render(name, s)
+        v = r.view(name, s)
+        for i in np.flatnonzero(v.visible & (v.fade == 1.0)):
+            X = s.base_R @ r.base_marks.position[i] + s.base_t
+            uv = cam.project(X[None])[0]
+            worst = max(worst, float(np.linalg.norm(_centroid(img, uv, rig.twin.render.background) - uv)))
+    assert worst < 0.1  # px
+
+
+def test_twin_frames_show_the_true_pose():
+    rig = bench_rig(render=CLEAN)
+    clock = VirtualClock()
+    twin = Twin(rig, clock)
+    clock.advance(0.2)
+    tr = twin.truth()
+    for name, cam in twin.cameras.items():
+        img = twin.render(name)
+        assert img.dtype == np.uint8 and img.shape == (480, 640)
+        for m in twin.visible_marks(name):
+            a = next(k.position for k in rig.base.marks if k.name == m)
+            uv = cam.project((tr.base_R @ np.asarray(a) + tr.base_t)[None])[0]
+            assert np.linalg.norm(_centroid(img, uv, rig.twin.render.background) - uv) < 0.1
+
+
+def test_front_and_own_side_faces_visible_at_rest():
+    twin = Twin(bench_rig(), VirtualClock())
+    assert twin.visible_marks("left") == ["F1", "F2", "F3", "L1", "L2", "L3"]
+    assert twin.visible_marks("right") == ["F1", "F2", "F3", "R1", "R2", "R3"]
+
+
+def test_view_angle_limit_and_fade():
+    rig = bench_rig()
+    r = Renderer(rig, Twin(rig, VirtualClock()).cameras)
+    cfg = rig.twin.render
+    # pitch the base so the front face turns down: 0.88 cos(pitch) = cos(view angle)
+    def front(pitch):
+        v = r.view("left", _scene(rpy_matrix((0.0, pitch, 0.0)), (0, 0, 0)))
+        return v.visible[:3], v.fade[:3], v.angle[:3]
+    vis, fade, ang = front(0.0)
+    assert vis.all() and np.allclose(fade, 1.0)
+    vis, fade, ang = front(np.radians(65.0))
+    assert vis.all() and np.all((fade > 0) & (fade < 1))  # turning away: dimmer
+    assert np.allclose(fade, (cfg.max_view_angle - ang) / cfg.fade_angle)
+    vis, fade, _ = front(np.radians(80.0))
+    assert not vis.any() and np.all(fade == 0)
+    img = r.render("left", _scene(rpy_matrix((0.0, np.radians(80.0), 0.0)), (0, 0, 0)))
+    assert img.max() < rig.twin.render.mark_level  # the front marks are not drawn
+
+
+def test_arm_and_box_occlude_marks():
+    rig = bench_rig()
+    twin = Twin(rig, VirtualClock())
+    r = twin.renderer
+    cam = twin.cameras["left"]
+    F3 = np.array(rig.base.marks[2].position)
+    # a capsule across the line of sight from F3 to the left camera
+    mid = F3 + 0.3 * (cam.center - F3)
+    side = np.cross(cam.center - F3, [0, 0, 1.0])
+    side /= np.linalg.norm(side)
+    cap = np.array([[mid - 0.05 * side, mid + 0.05 * side]])
+    v = r.view("left", _scene(np.eye(3), np.zeros(3), cap, np.array([0.008])))
+    assert not v.visible[2] and v.visible[0] and v.visible[1]
+    # the base box hides a target mark behind it
+    from jamicbot.rig.schema import MarkCfg
+    behind = cam.center + 1.6 * (np.zeros(3) - cam.center)  # beyond the base, on the camera's line of sight
+    rig2 = rig.model_copy(update={"target": rig.target.model_copy(update={"marks": [
+        MarkCfg(name="T1", position=tuple(behind), normal=tuple(cam.center - behind), cameras=["left"])]})})
+    r2 = Renderer(rig2, twin.cameras)
+    v = r2.view("left", _scene(np.eye(3), np.zeros(3)))
+    assert v.names[-1] == "T1" and not v.visible[-1]
+    v = r2.view("left", _scene(np.eye(3), np.array([0.0, 0.0, 0.3])))  # base moved out of the way
+    assert v.visible[-1]
+
+
+def test_noise_is_seeded_and_varies_from_frame_to_frame():
+    rig = bench_rig()
+    a = Twin(rig, VirtualClock()).renderer
+    b = Twin(rig, VirtualClock()).renderer
+    s = _scene(np.eye(3), np.zeros(3))
+    np.testing.assert_array_equal(a.render("left", s, 5), b.render("left", s, 5))
+    assert not np.array_equal(a.render("left", s, 5), a.render("left", s, 6))
+    bg = a.render("left", _scene(np.eye(3), np.array([0.0, 0.0, 5.0])), 1)  # base out of view
+    assert abs(bg.mean() - rig.twin.render.background) < 0.5
+    assert bg.std() == pytest.approx(rig.twin.render.noise, rel=0.1)
+
+
+def test_believed_calibration_is_truth_unless_an_error_is_asked_for():
+    twin = Twin(bench_rig(), VirtualClock())
+    for name, cam in twin.cameras.items():
+        assert twin.believed_calibration[name] is cam
+    twin = Twin(bench_rig(calibration_error_px=1.5), VirtualClock())
+    again = Twin(bench_rig(calibration_error_px=1.5), VirtualClock())
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-0.15, 0.15, (200, 3))
+    for name, cam in twin.cameras.items():
+        d = twin.believed_calibration[name].project(X) - cam.project(X)
+        rms = np.sqrt((d ** 2).sum(axis=1).mean())
+        assert rms == pytest.approx(1.5, rel=0.2)
+        np.testing.assert_array_equal(twin.believed_calibration[name].R, again.believed_calibration[name].R)
