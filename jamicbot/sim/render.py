@@ -213,9 +213,8 @@ class Renderer:
         q = cam.project(pts).reshape(4, len(idx), 2)
         J = np.stack([(q[0] - q[1]) / (2 * hstep), (q[2] - q[3]) / (2 * hstep)], axis=2)  # (m, 2, 2) px per m
         sigma = math.sqrt(cfg.blur_px ** 2 + 1.0 / 12.0)
-        for row, i in enumerate(idx):
-            base_level = cfg.background + (cfg.silhouette if on_base[i] else 0)
-            self._disc(img, v.uv[i], J[row], radius[i], sigma, v.fade[i] * (cfg.mark_level - base_level))
+        level = cfg.background + np.where(on_base[idx], cfg.silhouette, 0)
+        self._discs(img, v.uv[idx], J, radius[idx], sigma, v.fade[idx] * (cfg.mark_level - level))
         return img
 
     def _shift(self, camera: str, frame_index: int) -> tuple[int, int]:
@@ -223,30 +222,41 @@ class Renderer:
         return int(k % _NOISE_PAD), int((k // _NOISE_PAD) % _NOISE_PAD)
 
     @staticmethod
-    def _disc(img: np.ndarray, uv: np.ndarray, J: np.ndarray, r: float, sigma: float, gain: float) -> None:
+    def _discs(img: np.ndarray, uv: np.ndarray, J: np.ndarray, r: np.ndarray, sigma: float, gain: np.ndarray) -> None:
+        """Add discs (centres uv (m,2) px, projection Jacobians J (m,2,2) px/m, radii r (m,) m)
+        with grey-level gains (m,) to img, each on a square patch around its centre."""
         h, w = img.shape
-        smax = np.linalg.svd(J, compute_uv=False)[0] * r
-        half = int(math.ceil(smax + 3.0 * sigma + 1.0))
-        u0, v0 = int(round(uv[0])), int(round(uv[1]))
-        x0, x1 = max(u0 - half, 0), min(u0 + half + 1, w)
-        y0, y1 = max(v0 - half, 0), min(v0 + half + 1, h)
-        if x0 >= x1 or y0 >= y1:
-            return
-        xs = np.arange(x0, x1, dtype=float) - uv[0]
-        ys = np.arange(y0, y1, dtype=float) - uv[1]
-        Ji = np.linalg.inv(J)  # px -> m on the face
-        dx, dy = np.meshgrid(xs, ys)
-        s1 = Ji[0, 0] * dx + Ji[0, 1] * dy
-        s2 = Ji[1, 0] * dx + Ji[1, 1] * dy
-        rho = np.sqrt(s1 * s1 + s2 * s2)
+        # largest semi-axis of each ellipse: the larger singular value of J times r
+        a, b, c, d = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
+        s1 = a * a + b * b + c * c + d * d
+        det = a * d - b * c
+        smax = np.sqrt(0.5 * (s1 + np.sqrt(np.maximum(s1 * s1 - 4 * det * det, 0.0)))) * r
+        half = int(math.ceil(smax.max() + 3.0 * sigma + 1.0))
+        centre = np.rint(uv).astype(int)
+        offs = np.arange(-half, half + 1, dtype=float)
+        dx = offs[None, None, :] + (centre[:, 0] - uv[:, 0])[:, None, None]  # (m, 1, P)
+        dy = offs[None, :, None] + (centre[:, 1] - uv[:, 1])[:, None, None]  # (m, P, 1)
+        inv = np.stack([d, -b, -c, a], axis=1) / det[:, None]  # J^-1, px -> m on the face
+        i00, i01, i10, i11 = (inv[:, k, None, None] for k in range(4))
+        f1 = i00 * dx + i01 * dy
+        f2 = i10 * dx + i11 * dy
+        rho = np.sqrt(f1 * f1 + f2 * f2)
         rs = np.maximum(rho, 1e-12)
-        g1 = (Ji[0, 0] * s1 + Ji[1, 0] * s2) / rs
-        g2 = (Ji[0, 1] * s1 + Ji[1, 1] * s2) / rs
-        grad = np.sqrt(g1 * g1 + g2 * g2)  # m per px along the radial direction
-        d_px = (rho - r) / np.maximum(grad, 1e-12)
-        a = 0.5 * erfc(d_px / (_SQRT2 * sigma))
-        patch = img[y0:y1, x0:x1]
-        patch[...] = np.clip(patch + gain * a + 0.5, 0, 255).astype(np.uint8)
+        g1 = (i00 * f1 + i10 * f2) / rs
+        g2 = (i01 * f1 + i11 * f2) / rs
+        d_px = (rho - r[:, None, None]) / np.maximum(np.sqrt(g1 * g1 + g2 * g2), 1e-12)
+        add = gain[:, None, None] * 0.5 * erfc(d_px * (1.0 / (_SQRT2 * sigma)))
+        for k in range(len(uv)):
+            u0, v0 = centre[k]
+            x0, y0 = u0 - half, v0 - half
+            x1, y1 = u0 + half + 1, v0 + half + 1
+            cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+            if cx0 >= cx1 or cy0 >= cy1:
+                continue
+            patch = img[cy0:cy1, cx0:cx1]
+            val = patch + add[k, cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0] + 0.5
+            np.clip(val, 0, 255, out=val)
+            patch[...] = val
 
     def _silhouette(self, img: np.ndarray, cam: CameraModel, s: SceneState) -> None:
         """Brighten the base box's outline (the convex hull of its projected corners) and the arm."""
