@@ -21,6 +21,11 @@ triggers:
   holder_release: {type: sim}
 holder: {type: sim}
 
+# closer than the robot part's default: reaching out to [0.13, 0.04, 0.18] pitches the free base
+# back by about 33 deg (the arm's reaction) and leaves the tip 2-3 cm short
+target:
+  position: [0.10, 0.03, 0.14]
+
 realtime: {sched_fifo_priority: null, mlockall: false}
 telemetry: {enabled: true}
 
