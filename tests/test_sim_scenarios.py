@@ -48,3 +48,12 @@ def test_soft_holder_loses_stereo_before_capture_but_not_the_others():
     assert cov.capture_time is not None
     assert cov.first_loss("stereo") < cov.capture_time
     assert cov.held_until_capture("nonstereo") and cov.held_until_capture("joint")
+
+
+def test_tumble_keeps_only_the_joint_method():
+    cov = run_coverage(load_rig(scenario_path("tumble")), duration=4.0, stop_at_capture=False)
+    assert cov.capture_time is not None
+    assert cov.first_loss("stereo") < min(0.5, cov.capture_time)
+    assert cov.first_loss("nonstereo") < cov.capture_time
+    assert cov.held_until_capture("joint")
+    assert cov.first_loss("joint") > cov.capture_time + 1.0  # s of margin for a slower controller

@@ -16,7 +16,7 @@ SCENARIOS: dict[str, tuple[str, str]] = {
     "soft-holder": ("bench-soft-holder.yaml",
                     "aluminium holder: the base drifts up and pitches, the front face leaves both views"),
     "tumble": ("bench-tumble.yaml",
-               "a strong yaw: no face is seen by both cameras nor a side face by its own; only joint holds"),
+               "held yawed, released yawing on: no face seen by both cameras, none of the right camera's own; only joint holds"),
 }
 
 
