@@ -12,7 +12,7 @@ from jamicbot.rig.types import rpy_matrix
 from jamicbot.sim import Twin
 from jamicbot.sim.render import Renderer, SceneState
 
-from sim_helpers import bench_rig
+from .sim_helpers import bench_rig
 
 CLEAN = {"noise": 0.0, "silhouette": 0, "blur_px": 0.8}
 

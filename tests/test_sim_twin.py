@@ -12,7 +12,7 @@ from jamicbot.sim.model import mjcf
 from jamicbot.sim.servo import ServoBank
 from jamicbot.rig.schema import ServoModelCfg
 
-from sim_helpers import bench_rig
+from .sim_helpers import bench_rig
 
 P_REL = (0.004, -0.002, 0.006)  # N s
 L_REL = (0.0003, 0.0006, -0.0002)  # N m s about the base com
