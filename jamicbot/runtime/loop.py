@@ -34,6 +34,7 @@ from ..geometry import CameraModel, Pose
 from ..vision import QuadLayout
 from .perception import FrameMeasurement, Perception
 from .predict import PosePredictor
+from .preview import write_preview
 from .progress import Progress
 from .record import RunRecord
 from .telemetry_bridge import LoopTelemetry
@@ -334,8 +335,8 @@ class DropLoop:
         truth = self.opt.truth() if self.opt.truth is not None else None
         tip_err = float(np.linalg.norm(tip - m.target)) if tip is not None and m.target is not None else None
         self.record.frame(t - self.record.t0, m, latency, miss, skew, tip_err, truth, self.seq.state)
-        self.tel.frame(t - self.record.t0, canvas.image, m, self.layout, q, q_meas, self.rig.joint_names,
-                       stages, latency, miss, skew, truth, self.record.frames)
+        self.tel.frame(t - self.record.t0, canvas.image, m, q, q_meas, self.rig.joint_names,
+                       dict(stages), latency, miss, skew, truth, self.record.frames)
         stages["telemetry"] = time.perf_counter() - w_write
         self.record.stage_times(stages)
         self.progress.update(self.seq, t, m, self.perception.method, tip_err, self.record.deadline_misses)
@@ -370,10 +371,12 @@ class DropLoop:
         if now - self._last_preview < self.opt.preview_every:
             return
         self._last_preview = now
-        from .preview import write_preview
-
-        write_preview(self.opt.preview, canvas, m, self.layout, self.cams, self.rig, t - self.record.t0,
-                      self.seq.state.value, self.perception.tracker.template)
+        try:
+            write_preview(self.opt.preview, canvas, m, self.layout, self.cams, self.rig, t - self.record.t0,
+                          self.seq.state.value, self.perception.tracker.template)
+        except OSError as e:
+            self._event("fault", f"preview off: {e}")
+            self.opt.preview = None
 
     # -------------------------------------------------------------------------- end
 

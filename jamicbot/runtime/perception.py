@@ -122,7 +122,8 @@ class Perception:
         tr = rig.tracking
         self.tracker = WindowTracker(template=tr.template, search=tr.search, mode=tr.mode, min_score=tr.min_score)
         self.method = rig.pose.method
-        self.record = [m for m in rig.pose.record if m != self.method]
+        # stereo, nonstereo and joint always run: the summary reports how often each could solve
+        self.record = [m for m in dict.fromkeys(["stereo", "nonstereo", "joint", *rig.pose.record]) if m != self.method]
         self.pixel_sigma = rig.pose.pixel_sigma
         self.margin = tr.template / 2 + 1
         self._frame_no = 0

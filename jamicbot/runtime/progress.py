@@ -1,0 +1,51 @@
+"""The live progress line of a run (stderr): state, time in the window, windows tracked,
+pose method, tip-to-target distance, deadline misses.
+
+On a terminal the line is redrawn in place a few times a second; otherwise (a log file, CI)
+a line is printed on each state change and every few seconds.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    def __init__(self, enabled: bool = True, stream=None, interval: float = 0.2, plain_interval: float = 2.0) -> None:
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval = interval if self.tty else plain_interval
+        self._last = 0.0
+        self._state = None
+        self._width = 0
+
+    def line(self, seq, t: float, m, method: str, tip_err: float | None, misses: int) -> str:
+        t_in = seq.window_time(t)
+        win = "     -   " if t_in is None else f"{t_in:+7.2f} s"
+        pose = method if method in m.poses else f"{method}: none"
+        tip = "   -    " if tip_err is None else f"{tip_err * 1e3:6.1f} mm"
+        return (f"{seq.state.value:<10} window {win}  windows {m.n_tracked:2d}/{len(m.tracks):<2d}  "
+                f"pose {pose:<14}  tip-target {tip}  misses {misses}")
+
+    def update(self, seq, t: float, m, method: str, tip_err: float | None, misses: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        changed = seq.state is not self._state
+        if not changed and now - self._last < self.interval:
+            return
+        self._last, self._state = now, seq.state
+        text = self.line(seq, t, m, method, tip_err, misses)
+        if self.tty:
+            self.stream.write("\r" + text.ljust(self._width))
+            self._width = len(text)
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self._width:
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,93 @@
+"""Setting up a run from a rig: clock, twin, devices, calibration, telemetry; then the drop.
+
+    from jamicbot.runtime.session import RunOptions, run_drop
+    record = run_drop(rig, RunOptions(fast=True))
+    record.summary["outcome"]
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import yaml
+
+from ..clock import VirtualClock, WallClock
+from ..devices import BuildContext, build_devices
+from ..devices.registry import uses_twin
+from ..errors import UsageError
+from ..geometry import load_calibration
+from .loop import DropLoop, LoopOptions
+from .realtime import realtime
+from .record import RunRecord
+from .telemetry import TelemetryWriter
+from .telemetry_bridge import LoopTelemetry
+
+log = logging.getLogger("jamicbot.runtime")
+
+# backends that need no hardware, so a run on them may use the virtual clock
+VIRTUAL_OK = {"sim", "mock", "video", "images", "none"}
+
+
+@dataclass
+class RunOptions:
+    fast: bool = False  # virtual clock: as fast as the CPU goes (sim, mock and file devices only)
+    log_dir: Path | None = None  # overrides rig.telemetry.dir
+    log: bool = True  # False: no MCAP log even if the rig enables it
+    progress: bool = True
+    preview: Path | None = None
+    arm_timeout: float | None = None
+
+
+def hardware_devices(rig) -> list[str]:
+    """Rig roles whose backend talks to hardware."""
+    roles = [(f"cameras.{c.name}", c.type) for c in rig.cameras]
+    roles += [("actuator", rig.actuator.type), ("triggers.drop_start", rig.triggers.drop_start.type),
+              ("holder", rig.holder.type)]
+    if rig.triggers.holder_release is not None:
+        roles.append(("triggers.holder_release", rig.triggers.holder_release.type))
+    return [f"{r} ({t})" for r, t in roles if t not in VIRTUAL_OK]
+
+
+def _telemetry(rig, opts: RunOptions, template: int) -> LoopTelemetry:
+    cfg = rig.telemetry
+    if not (cfg.enabled and opts.log):
+        return LoopTelemetry(None)
+    directory = opts.log_dir or cfg.dir or Path("logs")
+    writer = TelemetryWriter(
+        directory, rig.name,
+        rig_text=yaml.safe_dump(rig.model_dump(mode="json"), sort_keys=False),
+        calibration_text=Path(rig.calibration).read_text(encoding="utf-8"),
+        flush_interval=cfg.flush_interval, queue_size=cfg.queue_size, jpeg_quality=cfg.jpeg_quality)
+    return LoopTelemetry(writer, cfg.image_every, template)
+
+
+def run_drop(rig, opts: RunOptions | None = None) -> RunRecord:
+    """Run one drop on the rig's devices and return its record (``record.summary``)."""
+    opts = opts or RunOptions()
+    if opts.fast:
+        hw = hardware_devices(rig)
+        if hw:
+            raise UsageError(f"{rig.source}: --fast needs simulated devices, but {', '.join(hw)} are hardware; "
+                             "drop --fast or use a bench rig")
+    clock = VirtualClock() if opts.fast else WallClock()
+    ctx = BuildContext(rig, clock)
+    truth = None
+    if uses_twin(rig):
+        from ..sim import Twin
+
+        ctx.twin = Twin(rig, clock)
+        cams = ctx.twin.believed_calibration
+        truth = ctx.twin.truth
+    else:
+        cams = load_calibration(rig.calibration)
+    devices = build_devices(rig, ctx)
+    tel = _telemetry(rig, opts, rig.tracking.template)
+    loop = DropLoop(rig, devices, cams, clock, tel, LoopOptions(
+        progress=opts.progress, preview=opts.preview, arm_timeout=opts.arm_timeout, truth=truth))
+    cv2.setNumThreads(1)  # per-window OpenCV calls are tiny: a thread pool only adds jitter
+    with realtime(rig.realtime, enabled=not opts.fast) as rt:
+        tel.realtime_report = {"applied": rt.applied, "warnings": rt.warnings}
+        return loop.run()
