@@ -1,0 +1,1 @@
+"""Run-log analysis: reading logs, reports, plots, overlay video, release and coverage studies."""

@@ -1,0 +1,1 @@
+"""The real-time loop, its scheduling, the telemetry writer and the run summary."""

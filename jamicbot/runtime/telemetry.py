@@ -1,0 +1,399 @@
+"""The run log: one MCAP file per run, written by a thread that never blocks the loop.
+
+    from jamicbot.runtime.telemetry import TelemetryWriter
+    with TelemetryWriter("logs", rig.name, rig_text=rig_yaml, calibration_text=calib_yaml) as tw:
+        tw.log("/joints/command", t, {"names": names, "positions": q})     # t: run clock, s
+        tw.log_image(t, canvas)                                            # uint8 HxW or HxWx3 (BGR)
+        ...
+        tw.close(summary)                                                  # -> Path of the log
+
+Design (what the loop pays and what can be lost):
+
+* ``log`` and ``log_image`` only append to one in-memory FIFO (``collections.deque``) and
+  return; serialisation (JSON), JPEG encoding, base64, chunk compression (zstd) and disk
+  writes all happen in the writer thread. Messages keep their arrival order in the file.
+* Small messages (everything but ``/canvas``) have no bound and are never dropped. Images are
+  bounded: an image is dropped (and counted in ``stats.images_dropped``) when ``queue_size``
+  images are already waiting, or when the waiting images hold ``IMAGE_BACKLOG_BYTES`` or more.
+  So under overload the file loses canvases, never tracks, poses, commands, events or timing.
+* ``log`` hands the message dict over: do not mutate it afterwards. ``log_image`` copies the
+  array (the caller may reuse its canvas buffer); a dropped image costs no copy.
+* Crash survival: every ``flush_interval`` seconds the writer ends the MCAP chunk in progress,
+  writes it and calls ``os.fsync``. A run killed by SIGKILL or a power cut leaves a file with
+  no summary section (no footer) that ``jamicbot.analysis.logread.read_log`` reads up to the
+  last complete chunk, i.e. everything up to the last flush. The rig file and calibration text
+  are written as MCAP attachments (``rig.yaml``, ``calibration.yaml``) and the run facts as a
+  metadata record (``jamicbot``) before the first message, and fsynced at ``start``.
+
+Timestamps: a message at run-clock time ``t`` (s) gets ``log_time = publish_time =
+clock_origin_ns + round(t * 1e9)`` (ns); ``clock_origin_ns`` defaults to the Unix time at
+construction, so the run clock's zero maps to the start of the run. ``foxglove`` messages get
+their ``timestamp`` {sec, nsec} and jamicbot messages their ``t`` filled in when absent.
+"""
+
+from __future__ import annotations
+
+import base64
+import collections
+import logging
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..errors import JamicbotError
+from . import schemas
+
+log_ = logging.getLogger(__name__)
+
+IMAGE_TOPIC = "/canvas"
+SUMMARY_TOPIC = "/summary"
+IMAGE_BACKLOG_BYTES = 64 * 2**20
+"""Images waiting in the queue may hold at most this many bytes of pixels (64 MiB)."""
+CHUNK_SIZE = 4 * 2**20
+"""Chunks are also cut when they reach this size (bytes), between flushes."""
+PROFILE = "jamicbot"
+
+
+class TelemetryError(JamicbotError):
+    """The log could not be written (disk full, bad directory, ...)."""
+
+
+@dataclass(frozen=True)
+class TelemetryStats:
+    """Counters of a writer; ``queue_high_water`` counts queued items (messages and images)."""
+
+    messages_written: int
+    images_written: int
+    images_dropped: int
+    queue_high_water: int
+    flushes: int
+    bytes_written: int
+
+    def as_dict(self) -> dict[str, int]:
+        return asdict(self)
+
+
+def _encode_jpeg(image: np.ndarray, quality: int) -> bytes:
+    """JPEG bytes of a uint8 grey or BGR image."""
+    ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise TelemetryError(f"JPEG encoding failed for an image of shape {image.shape}")
+    return buf.tobytes()
+
+
+def log_file_name(rig_name: str, start_ns: int) -> str:
+    """``jamicbot-<rig>-<UTC start, YYYYmmddTHHMMSSZ>.mcap``."""
+    stamp = datetime.fromtimestamp(start_ns / 1e9, tz=timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return f"jamicbot-{rig_name}-{stamp}.mcap"
+
+
+class TelemetryWriter:
+    """Writes one run's MCAP log from a background thread (see the module docstring).
+
+    ``directory`` is created when missing. ``flush_interval`` (s) bounds what a crash loses;
+    ``queue_size`` bounds the images waiting; ``jpeg_quality`` is OpenCV's 0-100 quality;
+    ``clock_origin_ns`` is the Unix time (ns) of run-clock zero.
+    """
+
+    def __init__(
+        self,
+        directory: str | os.PathLike,
+        rig_name: str,
+        *,
+        rig_text: str,
+        calibration_text: str | None,
+        flush_interval: float = 0.25,
+        queue_size: int = 256,
+        jpeg_quality: int = 80,
+        clock_origin_ns: int | None = None,
+    ) -> None:
+        if not flush_interval > 0:
+            raise ValueError(f"flush_interval must be positive, got {flush_interval}")
+        if queue_size < 1:
+            raise ValueError(f"queue_size must be at least 1, got {queue_size}")
+        if not 0 <= jpeg_quality <= 100:
+            raise ValueError(f"jpeg_quality must be 0..100, got {jpeg_quality}")
+        self.rig_name = rig_name
+        self.rig_text = rig_text
+        self.calibration_text = calibration_text
+        self.flush_interval = float(flush_interval)
+        self.queue_size = int(queue_size)
+        self.jpeg_quality = int(jpeg_quality)
+        self.clock_origin_ns = time.time_ns() if clock_origin_ns is None else int(clock_origin_ns)
+        self.directory = Path(directory)
+        self.path = self._free_path(self.directory / log_file_name(rig_name, self.clock_origin_ns))
+
+        self._queue: collections.deque = collections.deque()
+        self._img_lock = threading.Lock()
+        self._img_waiting = 0
+        self._img_bytes = 0
+        self._images_dropped = 0
+        self._high_water = 0
+        self._known_topics: set[str] = set()
+        self._last_t = 0.0
+        self._idle = False
+        self._wake = threading.Event()
+        self._closing = False
+        self._closed = False
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+        # written by the writer thread only
+        self._file = None
+        self._mcap: Writer | None = None
+        self._channels: dict[str, int] = {}
+        self._messages_written = 0
+        self._images_written = 0
+        self._flushes = 0
+        self._dirty = False
+
+    # ------------------------------------------------------------------ caller side
+
+    @staticmethod
+    def _free_path(p: Path) -> Path:
+        if not p.exists():
+            return p
+        n = 2
+        while (q := p.with_name(f"{p.stem}-{n}{p.suffix}")).exists():
+            n += 1
+        return q
+
+    def start(self) -> "TelemetryWriter":
+        """Create the file, write the header, attachments and channel records (fsynced), start the thread."""
+        if self._thread is not None:
+            return self
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "xb")
+        except OSError as e:
+            raise TelemetryError(f"{self.path}: cannot create the log: {e.strerror or e}") from None
+        w = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._mcap = w
+        w.start(profile=PROFILE, library=f"jamicbot {__version__}")
+        w.add_attachment(self.clock_origin_ns, self.clock_origin_ns, "rig.yaml", "application/yaml",
+                         self.rig_text.encode())
+        if self.calibration_text is not None:
+            w.add_attachment(self.clock_origin_ns, self.clock_origin_ns, "calibration.yaml", "application/yaml",
+                             self.calibration_text.encode())
+        w.add_metadata("jamicbot", {
+            "rig": self.rig_name,
+            "version": __version__,
+            "clock_origin_ns": str(self.clock_origin_ns),
+            "start_utc": datetime.fromtimestamp(self.clock_origin_ns / 1e9, tz=timezone.utc).isoformat(),
+            "flush_interval_s": repr(self.flush_interval),
+            "jpeg_quality": str(self.jpeg_quality),
+        })
+        for topic in schemas.FIXED_TOPICS:
+            self._channel(topic)
+        self._flush()
+        self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
+        self._thread.start()
+        return self
+
+    def log(self, topic: str, t: float, message: dict) -> None:
+        """Queue one message on ``topic`` at run-clock time ``t`` (s). Never blocks, never drops.
+
+        ``ValueError`` for an unknown topic (see ``jamicbot.runtime.schemas``); use
+        ``log_image`` for ``/canvas``. The dict must not be mutated after the call.
+        """
+        if topic not in self._known_topics:
+            if topic == IMAGE_TOPIC:
+                raise ValueError("log the canvas with log_image(t, image)")
+            schemas.schema_for(topic)
+            self._known_topics.add(topic)
+        if self._closing:
+            raise TelemetryError(f"{self.path}: log() after close()")
+        q = self._queue
+        q.append((topic, t, message))
+        if t > self._last_t:
+            self._last_t = t
+        n = len(q)
+        if n > self._high_water:
+            self._high_water = n
+        if self._idle:
+            self._wake.set()
+
+    def log_image(self, t: float, image: np.ndarray) -> bool:
+        """Queue the canvas (uint8, HxW grey or HxWx3 BGR) at run-clock time ``t`` (s).
+
+        Never blocks: returns False when the image was dropped because the writer is behind.
+        The array is copied; JPEG encoding happens in the writer thread.
+        """
+        if image.dtype != np.uint8 or image.ndim not in (2, 3):
+            raise ValueError(f"log_image needs a uint8 HxW or HxWx3 image, got {image.dtype} {image.shape}")
+        if self._closing:
+            raise TelemetryError(f"{self.path}: log_image() after close()")
+        nbytes = image.nbytes
+        with self._img_lock:
+            if self._img_waiting >= self.queue_size or self._img_bytes + nbytes > IMAGE_BACKLOG_BYTES:
+                self._images_dropped += 1
+                return False
+            self._img_waiting += 1
+            self._img_bytes += nbytes
+        q = self._queue
+        q.append((IMAGE_TOPIC, t, image.copy()))
+        if t > self._last_t:
+            self._last_t = t
+        n = len(q)
+        if n > self._high_water:
+            self._high_water = n
+        if self._idle:
+            self._wake.set()
+        return True
+
+    def close(self, summary: dict | None = None) -> Path:
+        """Drain the queue, write ``summary`` on ``/summary``, finish the file; the log's path.
+
+        Raises ``TelemetryError`` when the writer failed on the way (the file keeps what was
+        written before the failure).
+        """
+        if self._closed:
+            return self.path
+        if self._thread is None:
+            self.start()
+        if summary is not None:
+            self._queue.append((SUMMARY_TOPIC, self._last_t, summary))
+        self._closing = True
+        self._wake.set()
+        assert self._thread is not None
+        self._thread.join()
+        self._closed = True
+        if self._error is not None:
+            raise TelemetryError(f"{self.path}: writing the log failed: {self._error}") from self._error
+        return self.path
+
+    @property
+    def stats(self) -> TelemetryStats:
+        size = 0
+        try:
+            size = self.path.stat().st_size
+        except OSError:
+            pass
+        return TelemetryStats(
+            messages_written=self._messages_written,
+            images_written=self._images_written,
+            images_dropped=self._images_dropped,
+            queue_high_water=self._high_water,
+            flushes=self._flushes,
+            bytes_written=size,
+        )
+
+    @property
+    def error(self) -> BaseException | None:
+        """The writer thread's failure, if any."""
+        return self._error
+
+    def __enter__(self) -> "TelemetryWriter":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close(None)
+
+    # ------------------------------------------------------------------ writer thread
+
+    def _ns(self, t: float) -> int:
+        return self.clock_origin_ns + int(round(t * 1e9))
+
+    def _channel(self, topic: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            assert self._mcap is not None
+            schema = schemas.schema_for(topic)
+            sid = self._mcap.register_schema(schema["title"], "jsonschema", schemas.schema_bytes(schema))
+            cid = self._mcap.register_channel(topic, "json", sid)
+            self._channels[topic] = cid
+        return cid
+
+    def _write(self, topic: str, t: float, payload: Any) -> None:
+        ns = self._ns(t)
+        if topic == IMAGE_TOPIC:
+            with self._img_lock:
+                self._img_waiting -= 1
+                self._img_bytes -= payload.nbytes
+            jpeg = _encode_jpeg(payload, self.jpeg_quality)
+            message = {"timestamp": schemas.stamp(ns), "frame_id": "canvas",
+                       "data": base64.b64encode(jpeg).decode("ascii"), "format": "jpeg"}
+        elif topic.startswith("/pose/") and not topic.endswith("/quality"):
+            message = payload if "timestamp" in payload else {"timestamp": schemas.stamp(ns), **payload}
+            message.setdefault("frame_id", "rack")
+        elif topic == SUMMARY_TOPIC:
+            message = payload
+        else:
+            message = payload if "t" in payload else {"t": t, **payload}
+        assert self._mcap is not None
+        self._mcap.add_message(self._channel(topic), log_time=ns, data=schemas.encode(message), publish_time=ns)
+        self._messages_written += 1
+        if topic == IMAGE_TOPIC:
+            self._images_written += 1
+        self._dirty = True
+
+    def _flush(self) -> None:
+        assert self._mcap is not None and self._file is not None
+        self._mcap.flush()
+        os.fsync(self._file.fileno())
+        self._flushes += 1
+        self._dirty = False
+
+    def _discard(self, topic: str, payload: Any) -> None:
+        if topic == IMAGE_TOPIC:
+            with self._img_lock:
+                self._img_waiting -= 1
+                self._img_bytes -= payload.nbytes
+
+    def _run(self) -> None:
+        q = self._queue
+        next_flush = time.monotonic() + self.flush_interval
+        while True:
+            try:
+                topic, t, payload = q.popleft()
+            except IndexError:
+                if self._closing:
+                    break
+                now = time.monotonic()
+                if self._dirty and now >= next_flush and self._error is None:
+                    self._guarded(self._flush)
+                    next_flush = now + self.flush_interval
+                self._idle = True
+                if not q:
+                    self._wake.wait(max(0.0, next_flush - now) if self._dirty else self.flush_interval)
+                self._idle = False
+                self._wake.clear()
+                continue
+            if self._error is not None:
+                self._discard(topic, payload)
+                continue
+            self._guarded(self._write, topic, t, payload)
+            if self._dirty and time.monotonic() >= next_flush and self._error is None:
+                self._guarded(self._flush)
+                next_flush = time.monotonic() + self.flush_interval
+        self._finish()
+
+    def _guarded(self, fn, *args: Any) -> None:
+        try:
+            fn(*args)
+        except Exception as e:  # keep draining so the loop's memory does not grow
+            log_.error("telemetry: %s", e)
+            self._error = e
+
+    def _finish(self) -> None:
+        assert self._mcap is not None and self._file is not None
+        try:
+            if self._error is None:
+                self._mcap.add_metadata("telemetry", {k: str(v) for k, v in self.stats.as_dict().items()
+                                                      if k != "bytes_written"})
+                self._mcap.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+                self._flushes += 1
+        except Exception as e:
+            self._error = e
+        finally:
+            self._file.close()
