@@ -41,7 +41,11 @@ class LogMessage:
 
 @dataclass
 class RunLog:
-    """A run log read into memory: messages per topic in file order, attachments, metadata."""
+    """A run log read into memory: messages per topic in file order, attachments, metadata.
+
+    ``complete`` is True when the file ends with its footer and closing magic (a finished
+    run); ``truncation`` tells where reading stopped otherwise.
+    """
 
     path: Path
     messages: dict[str, list[LogMessage]] = field(default_factory=dict)
@@ -148,6 +152,7 @@ def read_log(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Ru
                     out.complete = True
         except Exception as e:  # a torn tail: short read, bad CRC, corrupt compression
             out.truncation = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+            out.complete = False
     origin = out.metadata.get("jamicbot", {}).get("clock_origin_ns")
     if origin is not None:
         out.clock_origin_ns = int(origin)

@@ -1,0 +1,219 @@
+"""The MCAP telemetry writer: round trip of every channel, schemas, attachments, overload, errors."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from jamicbot.analysis.logread import decode_image, read_log
+from jamicbot.errors import UsageError
+from jamicbot.runtime import schemas, telemetry
+from jamicbot.runtime.telemetry import TelemetryError, TelemetryWriter
+
+RIG_TEXT = "name: test\nrate_hz: 60\n"
+CALIB_TEXT = "format: jamicbot-calibration/1\n"
+
+
+def _check(value, schema: dict, where: str) -> None:
+    """A small JSON-schema check (type, required, properties, items) for the schemas we use."""
+    types = schema.get("type")
+    if types is not None:
+        types = [types] if isinstance(types, str) else types
+        py = {"object": dict, "array": list, "string": str, "boolean": bool, "null": type(None),
+              "integer": int, "number": (int, float)}
+        ok = any(isinstance(value, py[t]) and not (t in ("integer", "number") and isinstance(value, bool))
+                 for t in types)
+        assert ok, f"{where}: {value!r} is not {types}"
+    if isinstance(value, dict):
+        for k in schema.get("required", []):
+            assert k in value, f"{where}: missing {k}"
+        for k, sub in schema.get("properties", {}).items():
+            if k in value:
+                _check(value[k], sub, f"{where}.{k}")
+    if isinstance(value, list) and "items" in schema:
+        for i, v in enumerate(value):
+            _check(v, schema["items"], f"{where}[{i}]")
+
+
+def _one_of_each(w: TelemetryWriter, t: float, img: np.ndarray) -> None:
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    w.log_image(t, img)
+    for method in ("joint", "stereo"):
+        w.log(f"/pose/{method}", t, schemas.pose_message(R, [0.1, 0.2, t]))
+        w.log(f"/pose/{method}/quality", t, {"method": method, "ok": True, "rms_px": 0.2,
+                                             "cov_diag": [1e-6] * 6, "used": 12, "error": None})
+    w.log("/tracks", t, {"windows": [{"name": "F1", "camera": "left", "u": 10.5, "v": 20.0, "score": 0.9,
+                                      "lost": False, "reason": None}], "size": 16})
+    w.log("/target", t, {"position": [0.13, 0.04, 0.18], "source": "rig"})
+    w.log("/joints/command", t, {"names": ["yaw", "shoulder", "elbow"], "positions": np.array([0.1, t, 2.0])})
+    w.log("/joints/feedback", t, {"names": ["yaw", "shoulder", "elbow"], "positions": [0.1, t, np.nan]})
+    w.log("/events", t, {"kind": "transition", "from": "held", "to": "free", "reason": "drop-start"})
+    w.log("/timing", t, {"frame": int(t * 60), "stages": {"track": 0.002, "pose": 0.001}, "latency": 0.006,
+                         "deadline_miss": False, "frame_skew": 0.0005})
+    w.log("/truth", t, {"position": [0.0, 0.0, 0.0], "orientation": [0.0, 0.0, 0.0, 1.0], "q": [0, 0, 0],
+                        "tip": [0.1, 0.0, 0.2], "linear_momentum": [0, 0, 0], "angular_momentum": [0, 0, 0]})
+
+
+def test_round_trip_every_channel(tmp_path: Path) -> None:
+    img = np.zeros((48, 128, 3), np.uint8)
+    img[10:20, 30:40] = (255, 128, 0)
+    origin = 1_800_000_000 * 10**9
+    with TelemetryWriter(tmp_path / "logs", "test", rig_text=RIG_TEXT, calibration_text=CALIB_TEXT,
+                         clock_origin_ns=origin) as w:
+        assert w.path.name == "jamicbot-test-20270115T080000Z.mcap"
+        for i in range(10):
+            _one_of_each(w, i / 60.0, img)
+        path = w.close({"outcome": "captured", "frames": 10})
+    assert path == w.path and path.exists()
+    st = w.stats
+    assert st.images_written == 10 and st.images_dropped == 0
+    assert st.messages_written == 10 * 12 + 1
+    assert st.flushes >= 2 and st.bytes_written == path.stat().st_size
+
+    # the mcap library's own seeking reader: summary, schemas, attachments, metadata
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        summ = r.get_summary()
+        assert summ is not None
+        topics = {c.topic: c for c in summ.channels.values()}
+        for topic in ["/canvas", "/pose/joint", "/pose/joint/quality", "/pose/stereo", "/tracks", "/target",
+                      "/joints/command", "/joints/feedback", "/events", "/timing", "/truth", "/summary"]:
+            ch = topics[topic]
+            assert ch.message_encoding == "json"
+            sc = summ.schemas[ch.schema_id]
+            assert sc.encoding == "jsonschema" and json.loads(sc.data) == schemas.schema_for(topic)
+        assert summ.schemas[topics["/canvas"].schema_id].name == "foxglove.CompressedImage"
+        assert summ.schemas[topics["/pose/joint"].schema_id].name == "foxglove.PoseInFrame"
+        att = {a.name: a for a in r.iter_attachments()}
+        assert att["rig.yaml"].data.decode() == RIG_TEXT and att["calibration.yaml"].data.decode() == CALIB_TEXT
+        counts = {}
+        for sc, ch, msg in r.iter_messages():
+            counts[ch.topic] = counts.get(ch.topic, 0) + 1
+            assert msg.log_time == msg.publish_time >= origin
+            _check(json.loads(msg.data), json.loads(sc.data), ch.topic)
+        assert counts["/summary"] == 1 and all(counts[t] == 10 for t in topics if t != "/summary" and t in counts)
+
+    log = read_log(path)
+    assert log.complete and log.truncation is None
+    assert log.rig_text == RIG_TEXT and log.calibration_text == CALIB_TEXT
+    assert log.rig_name == "test" and log.clock_origin_ns == origin
+    assert log.summary == {"outcome": "captured", "frames": 10}
+    assert log.pose_methods == ["joint", "stereo"]
+    cmd = log["/joints/command"]
+    assert [m.t for m in cmd] == pytest.approx([i / 60 for i in range(10)], abs=1e-9)
+    assert cmd[3].data["positions"] == pytest.approx([0.1, 3 / 60, 2.0])
+    assert log["/joints/feedback"][0].data["positions"][2] is None  # NaN -> null
+    pose = log["/pose/joint"][5].data
+    assert schemas.stamp_ns(pose["timestamp"]) == origin + round(5 / 60 * 1e9)
+    R, p = schemas.pose_from_message(pose)
+    assert np.allclose(R, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12) and p[2] == pytest.approx(5 / 60)
+    back = decode_image(log["/canvas"][0].data)
+    assert back.shape == img.shape
+    assert np.abs(back.astype(int) - img).mean() < 4.0  # JPEG q80: mean error under 4 grey levels
+
+
+def test_overload_drops_images_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    slow = telemetry._encode_jpeg
+
+    def slow_encode(image, quality):
+        time.sleep(0.004)
+        return slow(image, quality)
+
+    monkeypatch.setattr(telemetry, "_encode_jpeg", slow_encode)
+    img = np.full((32, 64), 100, np.uint8)
+    w = TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None, queue_size=8).start()
+    accepted = 0
+    t0 = time.perf_counter()
+    for i in range(5000):
+        w.log("/timing", i * 1e-3, {"frame": i, "latency": 0.005, "deadline_miss": False})
+        if i % 10 == 0:
+            accepted += w.log_image(i * 1e-3, img)
+    caller_s = time.perf_counter() - t0
+    path = w.close(None)
+    st = w.stats
+    assert st.images_dropped > 0 and st.images_dropped + st.images_written == 500
+    assert st.images_written == accepted
+    assert caller_s < 1.0  # 5500 calls; the encoder alone would need 2 s
+    log = read_log(path)
+    frames = [m.data["frame"] for m in log["/timing"]]
+    assert frames == list(range(5000))
+    assert len(log["/canvas"]) == st.images_written
+    assert "calibration.yaml" not in log.attachments
+
+
+def test_caller_may_reuse_the_image_buffer(tmp_path: Path) -> None:
+    buf = np.zeros((16, 16), np.uint8)
+    with TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None) as w:
+        for level in (0, 200):
+            buf[:] = level
+            w.log_image(level / 100, buf)
+        buf[:] = 50
+        path = w.close(None)
+    means = [decode_image(m.data).mean() for m in read_log(path)["/canvas"]]
+    assert means == pytest.approx([0, 200], abs=2)
+
+
+def test_bad_calls(tmp_path: Path) -> None:
+    w = TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None)
+    with pytest.raises(ValueError, match="unknown telemetry topic"):
+        w.log("/nonsense", 0.0, {})
+    with pytest.raises(ValueError, match="log_image"):
+        w.log("/canvas", 0.0, {})
+    with pytest.raises(ValueError, match="uint8"):
+        w.log_image(0.0, np.zeros((4, 4), np.float32))
+    w.start()
+    w.close(None)
+    with pytest.raises(TelemetryError, match="after close"):
+        w.log("/events", 1.0, {"kind": "x"})
+    # a second writer in the same second gets its own file
+    w2 = TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None,
+                         clock_origin_ns=w.clock_origin_ns)
+    assert w2.path != w.path and w2.path.name.endswith("-2.mcap")
+
+
+def test_unwritable_directory(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    w = TelemetryWriter(blocker / "logs", "test", rig_text=RIG_TEXT, calibration_text=None)
+    with pytest.raises(TelemetryError, match="cannot create the log"):
+        w.start()
+
+
+def test_read_log_rejects_non_mcap(tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match="file not found"):
+        read_log(tmp_path / "missing.mcap")
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("hello")
+    with pytest.raises(UsageError, match="not an MCAP file"):
+        read_log(bad)
+    with pytest.raises(UsageError, match="directory"):
+        read_log(tmp_path)
+
+
+def test_truncated_anywhere_reads_a_prefix(tmp_path: Path) -> None:
+    """Cut a finished log at many offsets: the reader never fails and keeps a growing prefix."""
+    with TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None, flush_interval=0.01) as w:
+        for i in range(200):
+            w.log("/timing", i / 100, {"frame": i, "latency": 0.005, "deadline_miss": False})
+            if i % 20 == 0:
+                time.sleep(0.015)  # let the writer cut a chunk
+        path = w.close({"outcome": "timeout"})
+    data = path.read_bytes()
+    full = read_log(path)
+    assert len(full["/timing"]) == 200
+    cut = tmp_path / "cut.mcap"
+    last = -1
+    for size in np.linspace(8, len(data) - 1, 40).astype(int):
+        cut.write_bytes(data[:size] + b"\0" * 64)  # a torn tail, as a power cut may leave it
+        log = read_log(cut)
+        assert not log.complete and log.truncation is not None
+        frames = [m.data["frame"] for m in log["/timing"]]
+        assert frames == list(range(len(frames)))
+        assert len(frames) >= last
+        last = len(frames)
+    assert last >= 150  # the last cut loses at most the summary section and the last chunk
