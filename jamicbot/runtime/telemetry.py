@@ -371,6 +371,7 @@ class TelemetryWriter:
                 self._discard(topic, payload)
                 continue
             self._guarded(self._write, topic, t, payload)
+            time.sleep(0)  # hand the GIL to the loop between messages instead of after the 5 ms switch interval
             if self._dirty and time.monotonic() >= next_flush and self._error is None:
                 self._guarded(self._flush)
                 next_flush = time.monotonic() + self.flush_interval
