@@ -171,6 +171,8 @@ class CameraModel:
             object.__setattr__(self, name, val)
         object.__setattr__(self, "image_size", size)
         object.__setattr__(self, "_has_dist", bool(np.any(dist)))
+        object.__setattr__(self, "_kinds", (bool(np.any(dist)), bool(np.any(d8[2:4])), bool(np.any(d8[5:8])),
+                                            bool(K[0, 1] != 0)))
 
     # --- the paper's form -------------------------------------------------------------------
     @classmethod

@@ -101,6 +101,12 @@ class _Obs:
         self.mark = [o.mark for o in obs]
         self.uv = uv[keep]
         self.a = np.array([marks[m] for m in self.mark], dtype=float).reshape(-1, 3)
+        self._offsets()
+
+    def _offsets(self) -> None:
+        c = np.array([[cam.K[0, 2], cam.K[1, 2]] for cam in self.cams]).reshape(-1, 2)[self.cam]
+        self.du = c[:, 0] - self.uv[:, 0]
+        self.dv = c[:, 1] - self.uv[:, 1]
 
     def subset(self, rows) -> "_Obs":
         o = object.__new__(_Obs)
@@ -108,6 +114,7 @@ class _Obs:
         rows = np.asarray(rows, dtype=int)
         o.cam, o.uv, o.a = self.cam[rows], self.uv[rows], self.a[rows]
         o.mark = [self.mark[i] for i in rows]
+        o._offsets()
         return o
 
     def pairs(self) -> list[tuple[str, str]]:
@@ -256,31 +263,103 @@ def _stereo_linear(a: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray
 # --- Gauss-Newton ---------------------------------------------------------------------------------
 
 class _Eval:
-    """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights."""
+    """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights at a
+    pose; the Jacobian columns are d(uv)/d(t) and d(uv)/d(w) for R <- exp([w]x) R."""
 
     __slots__ = ("r", "z", "J", "w", "cost")
 
-    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
+    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
+                 jacobian_from: "_Eval | None" = None):
         Ra = o.a @ R.T
-        pr, self.z, D = sc.project(Ra + t, jacobian=True)
-        self.r = r = pr - o.uv
-        J = np.empty((len(r), 2, 6))
-        J[:, :, :3] = D
-        # d(exp([w]x) R a)/dw = -[R a]x
-        J[:, :, 3] = D[:, :, 2] * Ra[:, 1:2] - D[:, :, 1] * Ra[:, 2:3]
-        J[:, :, 4] = D[:, :, 0] * Ra[:, 2:3] - D[:, :, 2] * Ra[:, 0:1]
-        J[:, :, 5] = D[:, :, 1] * Ra[:, 0:1] - D[:, :, 0] * Ra[:, 1:2]
-        self.J = J
+        n = len(Ra)
+        if jacobian_from is not None:  # residuals only; keep the Jacobian of a nearby pose
+            pr, self.z = sc.project(Ra + t)
+            self.r = pr - o.uv
+            self.J = jacobian_from.J
+            self._weights(huber_px)
+            return
+        # dXw/d(t, w) = [I | -[Ra]x]; camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6)
+        S = np.zeros((n, 3, 3))
+        S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = Ra[:, 2], -Ra[:, 1], Ra[:, 0]
+        S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = -Ra[:, 2], Ra[:, 1], -Ra[:, 0]
+        G = np.empty((n, 3, 6))
+        G[:, :, :3] = sc.R
+        G[:, :, 3:] = np.matmul(sc.R, S)  # Rc @ (-[Ra]x)
+        if sc.has_rational or sc.has_skew:
+            pr, self.z, D = sc.project(Ra + t, jacobian=True)
+            self.r = pr - o.uv
+            J = np.empty((n, 2, 6))
+            J[:, :, :3] = D
+            J[:, :, 3:] = np.matmul(D, S)
+            self.J = J
+        else:
+            self._fused(o, sc, Ra + t, G)
+        self._weights(huber_px)
+
+    def _weights(self, huber_px: float | None) -> None:
+        r = self.r
+        n = len(r)
         e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
         if (self.z <= 0).any():
-            self.cost, self.w = np.inf, np.ones(len(r))
-        elif huber_px is None:
-            self.cost, self.w = float(e2.sum()), np.ones(len(r))
+            self.cost, self.w = np.inf, np.ones(n)
+        elif huber_px is None or e2.max() <= huber_px * huber_px:
+            self.cost, self.w = float(e2.sum()), np.ones(n)
         else:
             e = np.sqrt(e2)
             big = e > huber_px
             self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
             self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
+
+    def _fused(self, o: "_Obs", sc: StackedCameras, Xw: np.ndarray, G: np.ndarray) -> None:
+        """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion."""
+        Xc = np.matmul(sc.R, Xw[:, :, None])[:, :, 0] + sc.t
+        self.z = Xc[:, 2]
+        iz = 1.0 / Xc[:, 2]
+        x = Xc[:, 0] * iz
+        y = Xc[:, 1] * iz
+        B = np.empty((len(x), 2, 3))
+        r = np.empty((len(x), 2))
+        if sc.has_dist:
+            k1 = sc.k1
+            r2 = x * x + y * y
+            rad = 1.0 + r2 * (k1 + r2 * (sc.k2 + r2 * sc.k3))
+            drad2 = 2.0 * (k1 + r2 * (2.0 * sc.k2 + 3.0 * sc.k3 * r2))  # 2 d rad / d r2
+            xd = x * rad
+            yd = y * rad
+            a = rad + drad2 * x * x
+            c = drad2 * x * y
+            d = rad + drad2 * y * y
+            if sc.has_tangential:
+                p1, p2 = sc.p1, sc.p2
+                xy2 = 2.0 * x * y
+                xd = xd + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
+                yd = yd + p1 * (r2 + 2.0 * y * y) + p2 * xy2
+                p1x, p1y, p2x, p2y = 2.0 * p1 * x, 2.0 * p1 * y, 2.0 * p2 * x, 2.0 * p2 * y
+                a = a + p1y + 3.0 * p2x
+                c = c + p1x + p2y
+                d = d + 3.0 * p1y + p2x
+            fu = sc.fx * iz
+            fv = sc.fy * iz
+            B[:, 0, 0] = fu * a
+            B[:, 0, 1] = fu * c
+            B[:, 0, 2] = -(B[:, 0, 0] * x + B[:, 0, 1] * y)
+            B[:, 1, 0] = fv * c
+            B[:, 1, 1] = fv * d
+            B[:, 1, 2] = -(B[:, 1, 0] * x + B[:, 1, 1] * y)
+        else:
+            xd, yd = x, y
+            fu = sc.fx * iz
+            fv = sc.fy * iz
+            B[:, 0, 0] = fu
+            B[:, 0, 1] = 0.0
+            B[:, 0, 2] = -fu * x
+            B[:, 1, 0] = 0.0
+            B[:, 1, 1] = fv
+            B[:, 1, 2] = -fv * y
+        r[:, 0] = sc.fx * xd + o.du
+        r[:, 1] = sc.fy * yd + o.dv
+        self.r = r
+        self.J = np.matmul(B, G)
 
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
         Jf = self.J.reshape(-1, 6)
@@ -289,9 +368,12 @@ class _Eval:
 
 
 def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
-           max_iter: int, tol: float = 1e-10):
+           max_iter: int, tiny_px2: float = 1e-5):
     """Levenberg-Marquardt on the (Huber-weighted) reprojection error, left rotation-vector
-    increments R <- exp([w]x) R; stops when the step is below tol (m, rad)."""
+    increments R <- exp([w]x) R. A step that moves the predictions by less than tiny_px2
+    (sum of squared px, linearised) is applied as the last one, with residuals re-evaluated
+    and the Jacobian kept from the pose one tiny step away: near the optimum Gauss-Newton
+    converges quadratically, so the remaining error is ~1e-10 m, far below the pixel noise."""
     ev = _Eval(o, sc, R, t, huber_px)
     if not np.isfinite(ev.cost):
         raise PoseError("start pose puts a mark behind a camera")
@@ -300,24 +382,27 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
     H, g = ev.normal()
     while it < max_iter:
         it += 1
-        dH = np.diag(H).copy()
         try:
-            step = -np.linalg.solve(H + np.diag(lam * dH), g)
+            step = np.linalg.solve(H + np.diag(lam * np.diag(H)), -g)
         except np.linalg.LinAlgError:
             raise PoseError("singular normal matrix (degenerate geometry)") from None
-        if np.abs(step).max() < tol:
-            break
+        m2 = float(step @ H @ step)
+        tiny = m2 < tiny_px2
         Rn = exp_so3(step[3:]) @ R
         tn = t + step[:3]
-        evn = _Eval(o, sc, Rn, tn, huber_px)
-        if evn.cost <= ev.cost:
+        evn = _Eval(o, sc, Rn, tn, huber_px, jacobian_from=ev if tiny else None)
+        if tiny or evn.cost <= ev.cost:
             R, t, ev = Rn, tn, evn
+            if tiny:
+                break
             H, g = ev.normal()
             lam = max(lam * 0.1, 1e-10)
         else:
             lam *= 10.0
             if lam > 1e6:
                 break
+    if not np.isfinite(ev.cost):
+        raise PoseError("the solution puts a mark behind a camera")
     return R, t, ev, it
 
 
@@ -330,7 +415,12 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
         bad = o.pairs()[int(np.argmin(ev.z))]
         raise PoseError(f"mark {bad[1]!r} is behind camera {bad[0]!r} at the solution")
     H, _ = ev.normal()
-    cond = _scaled_cond(H)
+    d = np.sqrt(np.diag(H))
+    if np.any(d == 0):
+        cond = np.inf
+    else:
+        w, V = np.linalg.eigh(H / np.outer(d, d))
+        cond = np.inf if w[0] <= 0 else w[-1] / w[0]
     if cond > COND_MAX:
         why = ("marks are collinear in the base frame" if not _non_collinear(_distinct_points(o))
                else "too few marks or a degenerate view")
@@ -344,7 +434,7 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
         s2 = float((ev.w * e2).sum() / dof)
     else:
         s2 = 1.0
-    return Pose(R=R, t=t, rms_px=float(np.sqrt(e2.mean())), cov=s2 * np.linalg.inv(H), method=method,
+    return Pose(R=R, t=t, rms_px=float(np.sqrt(e2.mean())), cov=s2 * ((V / w) @ V.T) / np.outer(d, d), method=method,
                 used=o.pairs(), residuals=r, rejected=list(rejected), iterations=iterations)
 
 
@@ -412,7 +502,7 @@ def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarra
     rejected: list[tuple[str, str]] = []
     while len(o.uv) > 3:
         e = np.sqrt(ev.r[:, 0] ** 2 + ev.r[:, 1] ** 2)
-        sigma = np.median(e) / 1.1774  # median of a 2-D Gaussian error norm is 1.1774 sigma
+        sigma = np.sort(e)[len(e) // 2] / 1.1774  # median of a 2-D Gaussian error norm is 1.1774 sigma
         worst = int(np.argmax(e))
         if e[worst] <= max(reject_px, 6.0 * sigma):
             break

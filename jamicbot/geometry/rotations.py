@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -20,13 +22,18 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector w (3,) in radians (Rodrigues' formula)."""
-    w = np.asarray(w, dtype=float)
-    th2 = float(w @ w)
-    W = skew(w)
+    x, y, z = (float(v) for v in w)
+    th2 = x * x + y * y + z * z
     if th2 < 1e-16:
-        return np.eye(3) + W + 0.5 * (W @ W)
-    th = np.sqrt(th2)
-    return np.eye(3) + (np.sin(th) / th) * W + ((1.0 - np.cos(th)) / th2) * (W @ W)
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.array([
+        [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+        [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+        [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+    ])
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:

@@ -1,0 +1,107 @@
+"""Monte Carlo benchmark of the base-pose methods on the example rig geometry.
+
+Geometry (jamicbot.geometry.example): 10 cm base cube at the rack origin, nine marks (three
+on a face for the left camera, three for the right, three on a face both see), two 640x480
+cameras with f = 800 px at 0.8 m, 50 deg apart. Each trial draws a pose (rotation ~0.15 rad
+per axis, translation ~1 cm per axis) and Gaussian pixel noise.
+
+Prints per method and noise level: RMS position error (mm) and rotation error (deg), the
+Cramer-Rao bound from the reprojection Jacobian of all twelve observations at the true pose,
+the ratio error / bound, and solve time (median, p99). "joint+prior" warm-starts from a prior
+2 mm / 1 deg away (about one frame of motion at 60 Hz).
+
+    PYTHONPATH=. /work/venv/bin/python tools/bench/pose.py [--trials 500]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from jamicbot.geometry import Observation, estimate_pose
+from jamicbot.geometry.example import example_cameras, example_marks, example_visibility
+from jamicbot.geometry.pose import METHODS, StackedCameras, _Eval, _Obs
+from jamicbot.geometry.rotations import exp_so3, log_so3
+
+ROWS = ("joint", "joint+prior", "nonstereo", "stereo", "nonstereo-linear", "stereo-linear")
+
+
+def crb(cams, marks, obs, R, t, sigma):
+    """Cramer-Rao bound at the true pose: (position variance m^2, rotation variance rad^2)."""
+    o = _Obs(cams, marks, obs)
+    ev = _Eval(o, StackedCameras(o.cams, o.cam), R, t, None)
+    H, _ = ev.normal()
+    C = sigma ** 2 * np.linalg.inv(H)
+    return np.trace(C[:3, :3]), np.trace(C[3:, 3:])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    cams, marks, vis = example_cameras(), example_marks(), example_visibility()
+    rng = np.random.default_rng(args.seed)
+    print(f"pose benchmark: {args.trials} trials per noise level, {sum(map(len, vis.values()))} observations "
+          f"of {len(marks)} marks in 2 cameras")
+    summary = {}
+    for sigma in (0.1, 0.3, 1.0):
+        err = {m: ([], []) for m in ROWS}
+        times = {m: [] for m in ROWS}
+        bound_p, bound_r = [], []
+        for _ in range(args.trials):
+            R = exp_so3(rng.normal(size=3) * 0.15)
+            t = rng.normal(size=3) * 0.01
+            obs = []
+            for c, ms in vis.items():
+                uv = cams[c].project(np.array([R @ marks[m] + t for m in ms]))
+                uv += rng.normal(size=uv.shape) * sigma
+                obs += [Observation(c, m, u) for m, u in zip(ms, uv)]
+            bp, br = crb(cams, marks, obs, R, t, sigma)
+            bound_p.append(bp)
+            bound_r.append(br)
+            prior = None
+            for m in ROWS:
+                kw = {}
+                if m == "joint+prior":
+                    d = rng.normal(size=3)
+                    prior.R = exp_so3(np.deg2rad(1.0) * d / np.linalg.norm(d)) @ R
+                    d = rng.normal(size=3)
+                    prior.t = t + 0.002 * d / np.linalg.norm(d)
+                    kw["prior"] = prior
+                t0 = time.perf_counter()
+                p = estimate_pose(cams, marks, obs, method=m.split("+")[0], **kw)
+                times[m].append(time.perf_counter() - t0)
+                if m == "joint":
+                    prior = p
+                err[m][0].append(np.sum((p.t - t) ** 2))
+                err[m][1].append(np.sum(log_so3(p.R @ R.T) ** 2))
+        bp = np.sqrt(np.mean(bound_p))
+        br = np.sqrt(np.mean(bound_r))
+        print(f"\nnoise {sigma} px   Cramer-Rao bound: position {bp * 1e3:.4f} mm, rotation {np.rad2deg(br):.4f} deg")
+        print(f"{'method':18s} {'pos mm':>9s} {'/bound':>7s} {'rot deg':>9s} {'/bound':>7s} {'median ms':>10s} {'p99 ms':>8s}")
+        for m in ROWS:
+            ep = np.sqrt(np.mean(err[m][0]))
+            er = np.sqrt(np.mean(err[m][1]))
+            tm = np.array(times[m]) * 1e3
+            summary[(sigma, m)] = (ep / bp, er / br, er, np.median(tm))
+            print(f"{m:18s} {ep * 1e3:9.4f} {ep / bp:7.3f} {np.rad2deg(er):9.4f} {er / br:7.3f} "
+                  f"{np.median(tm):10.3f} {np.percentile(tm, 99):8.3f}")
+    jp, jr, jrot, _ = summary[(0.3, "joint")]
+    lin_rot = summary[(0.3, "nonstereo-linear")][2]
+    t_prior = summary[(0.3, "joint+prior")][3]
+    t_cold = summary[(0.3, "joint")][3]
+    print("\ntargets at 0.3 px:")
+    print(f"  joint within 10% of the bound: position x{jp:.3f}, rotation x{jr:.3f} -> "
+          f"{'met' if max(jp, jr) <= 1.10 else 'NOT met'}")
+    print(f"  rotation error vs nonstereo-linear on the same marks: {lin_rot / jrot:.2f}x lower -> "
+          f"{'met' if lin_rot / jrot >= 2 else 'NOT met'}")
+    print(f"  joint solve median: {t_prior:.3f} ms warm (prior), {t_cold:.3f} ms cold -> "
+          f"{'met' if t_prior < 0.3 else 'NOT met'} (target 0.3 ms, warm start)")
+    assert set(METHODS) <= {r.split('+')[0] for r in ROWS}
+
+
+if __name__ == "__main__":
+    main()
