@@ -195,3 +195,30 @@ def test_degenerate_view_and_behind():
             estimate_pose(cams, MARKS, obs, method=method)
     with pytest.raises(PoseError, match="behind"):
         estimate_pose(cams, MARKS, obs, prior=prior)
+
+
+@pytest.mark.parametrize("dist, skew", [([], 0.0), ([-0.1, 0.02, 0, 0, 0.01], 0.0), ([-0.1, 0.02, 1e-3, -2e-3, 0.01], 0.0),
+                                        ([-0.1, 0.02, 1e-3, -2e-3, 0.01, 0.01, -0.02, 0.005], 0.0),
+                                        ([-0.1, 0.02, 1e-3, -2e-3], 1.5)])
+def test_pose_jacobian_matches_finite_differences(dist, skew):
+    from jamicbot.geometry import pose as P
+    rng = np.random.default_rng(0)
+    cams = {}
+    for n, c in example_cameras(dist=dist).items():
+        K = c.K.copy()
+        K[0, 1] = skew
+        cams[n] = CameraModel(K, c.dist, c.R, c.t, c.image_size)
+    obs = [Observation(c, m, rng.normal(size=2) + 300) for c, ms in VIS.items() for m in ms]
+    o = P._Obs(cams, MARKS, obs)
+    sc = P.StackedCameras(o.cams, o.cam)
+    R, t = exp_so3([0.1, 0.2, 0.3]), np.array([0.01, 0.0, 0.02])
+    ev = P._Eval(o, sc, R, t, None)
+    expect = np.stack([cams[n].project((R @ MARKS[m] + t)[None])[0] for n, m in o.pairs()]) - o.uv
+    np.testing.assert_allclose(ev.r, expect, atol=1e-10)
+    h = 1e-7
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = h
+        rp = P._Eval(o, sc, exp_so3(d[3:]) @ R, t + d[:3], None).r
+        rm = P._Eval(o, sc, exp_so3(-d[3:]) @ R, t - d[:3], None).r
+        np.testing.assert_allclose(ev.J[:, :, k], (rp - rm) / (2 * h), rtol=1e-6, atol=1e-6 * np.abs(ev.J).max())

@@ -6,10 +6,11 @@ X_world = pose.R @ a + pose.t. Pixels are raw (distortion present) unless called
 
 from jamicbot.geometry.calibration_file import load_calibration, read_calibration, save_calibration
 from jamicbot.geometry.camera import CameraModel, decompose_dlt
+from jamicbot.geometry.dlt import CalibrationError, DltCalibration, calibrate_dlt
 from jamicbot.geometry.pose import Observation, Pose, PoseError, estimate_pose, methods_available
 from jamicbot.geometry.triangulation import triangulate
 
 __all__ = [
     "CameraModel", "decompose_dlt", "load_calibration", "read_calibration", "save_calibration",
-    "triangulate", "estimate_pose", "Observation", "Pose", "PoseError", "methods_available",
+    "calibrate_dlt", "CalibrationError", "DltCalibration", "triangulate", "estimate_pose", "Observation", "Pose", "PoseError", "methods_available",
 ]
