@@ -1,0 +1,98 @@
+"""Vectorised projection with analytic Jacobians over stacked observations.
+
+Each observation row i belongs to a camera; the per-row camera data (R, t, K entries,
+distortion) are gathered once so that one numpy pass projects every observation of every
+camera. Used by triangulation, pose estimation and their covariance.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from jamicbot.geometry.camera import CameraModel
+
+
+class StackedCameras:
+    """Camera parameters gathered per observation row: index (M,) into cams."""
+
+    __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
+                 "has_dist", "has_tangential", "has_rational", "has_skew")
+
+    def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
+        F = np.array([c._flat for c in cams])[np.asarray(index, dtype=int)]
+        self.R = F[:, :9].reshape(-1, 3, 3)
+        self.t = F[:, 9:12]
+        self.fx, self.fy, self.s, self.cx, self.cy = F[:, 12], F[:, 13], F[:, 14], F[:, 15], F[:, 16]
+        self.k1, self.k2, self.p1, self.p2, self.k3 = F[:, 17], F[:, 18], F[:, 19], F[:, 20], F[:, 21]
+        self.k456 = F[:, 22:25]
+        used = [cams[i] for i in set(np.asarray(index, dtype=int).tolist())]
+        self.has_dist, self.has_tangential, self.has_rational, self.has_skew = (
+            any(c._kinds[k] for c in used) for k in range(4))
+
+    def project(self, Xw: np.ndarray, jacobian: bool = False):
+        """World points (M,3), one per row -> pixels (M,2), camera depth (M,), and with
+        jacobian=True d(uv)/d(Xw) (M,2,3)."""
+        Xc = np.matmul(self.R, Xw[:, :, None])[:, :, 0] + self.t
+        z = Xc[:, 2]
+        iz = 1.0 / z
+        x = Xc[:, 0] * iz
+        y = Xc[:, 1] * iz
+        if self.has_dist:
+            r2 = x * x + y * y
+            num = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
+            if self.has_rational:
+                k4, k5, k6 = self.k456.T
+                den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
+                rad = num / den
+            else:
+                rad = num
+            xd = x * rad
+            yd = y * rad
+            if self.has_tangential:
+                p1, p2 = self.p1, self.p2
+                xy2 = 2.0 * x * y
+                xd = xd + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
+                yd = yd + p1 * (r2 + 2.0 * y * y) + p2 * xy2
+        else:
+            xd, yd = x, y
+        uv = np.empty((len(z), 2))
+        uv[:, 0] = self.fx * xd + self.cx
+        if self.has_skew:
+            uv[:, 0] += self.s * yd
+        uv[:, 1] = self.fy * yd + self.cy
+        if not jacobian:
+            return uv, z
+        if self.has_dist:
+            # d rad / d r2
+            drad = self.k1 + r2 * (2.0 * self.k2 + 3.0 * self.k3 * r2)
+            if self.has_rational:
+                drad = (drad - rad * (k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2))) / den
+            tx = 2.0 * x * drad
+            a = rad + tx * x
+            cross = tx * y
+            d = rad + 2.0 * y * y * drad
+            if self.has_tangential:
+                cross = cross + 2.0 * (p1 * x + p2 * y)
+                a = a + 2.0 * p1 * y + 6.0 * p2 * x
+                d = d + 6.0 * p1 * y + 2.0 * p2 * x
+            # d(uv)/d(x,y) = [[fx, s], [0, fy]] @ [[a, cross], [cross, d]]
+            A00 = self.fx * a
+            A01 = self.fx * cross
+            if self.has_skew:
+                A00 = A00 + self.s * cross
+                A01 = A01 + self.s * d
+            A10 = self.fy * cross
+            A11 = self.fy * d
+        else:
+            A00, A01, A10, A11 = self.fx, self.s, 0.0, self.fy
+        # d(x,y)/d(Xc) = [[iz, 0, -x iz], [0, iz, -y iz]]
+        B = np.empty((len(z), 2, 3))
+        B[:, 0, 0] = A00 * iz
+        B[:, 0, 1] = A01 * iz
+        B[:, 0, 2] = -(B[:, 0, 0] * x + B[:, 0, 1] * y)
+        B[:, 1, 0] = A10 * iz
+        B[:, 1, 1] = A11 * iz
+        B[:, 1, 2] = -(B[:, 1, 0] * x + B[:, 1, 1] * y)
+        return uv, z, np.matmul(B, self.R)
