@@ -81,14 +81,15 @@ POSE_IN_FRAME = _obj(
 
 POSE_QUALITY = _obj(
     "jamicbot.PoseQuality",
-    "Quality of one pose estimate: reprojection RMS (px), covariance diagonal "
-    "(rotation vector rad^2 then position m^2), observations used, ok or the error reason",
+    "Quality of one pose estimate: reprojection RMS (px), covariance diagonal in "
+    "jamicbot.geometry's Pose.cov order (t_x, t_y, t_z m^2, then w_x, w_y, w_z rad^2), "
+    "observations used, ok or the error reason",
     {
         "t": _T,
         "method": {"type": "string"},
         "ok": {"type": "boolean"},
         "rms_px": {"type": ["number", "null"]},
-        "cov_diag": {**_NUM_LIST, "description": "6 variances: rx, ry, rz (rad^2), x, y, z (m^2)"},
+        "cov_diag": {**_NUM_LIST, "description": "6 variances: t_x, t_y, t_z (m^2), w_x, w_y, w_z (rad^2)"},
         "used": {"type": "integer", "minimum": 0, "description": "observations used"},
         "error": {"type": ["string", "null"], "description": "why the method could not run"},
     },
