@@ -85,3 +85,17 @@ def test_too_few_samples() -> None:
         estimate_release(t, Rs, ts, mass=0.6, inertia=[1e-3] * 3)
     with pytest.raises(ReleaseError, match="shapes"):
         estimate_release(t[:-1], Rs, ts, mass=0.6, inertia=[1e-3] * 3)
+
+
+def test_with_the_example_rig() -> None:
+    from pathlib import Path
+
+    from jamicbot.analysis.release import estimate_release_for_rig
+    from jamicbot.rig import load_rig
+
+    rig = load_rig(Path(__file__).resolve().parents[1] / "config/mock.yaml")
+    t, Rs, ts = track(V, W, R0, [0, 0, 0], seed=7, t_release=1.0)
+    est = estimate_release_for_rig(rig, t, Rs, ts, t_release=1.0)
+    assert est.p == pytest.approx(0.60 * est.v)  # base mass 0.60 kg
+    assert est.p_system == pytest.approx((0.60 + 0.04 + 0.07 + 0.06) * est.v)
+    assert est.L == pytest.approx(1e-3 * est.w)  # spherical 1e-3 kg m^2 base inertia

@@ -170,3 +170,13 @@ def estimate_release(
         window=(float(lo), float(hi)),
         p_system=None if system_mass is None else float(system_mass) * v,
     )
+
+
+def estimate_release_for_rig(rig, times, Rs, ts, t_release: float,
+                             window: tuple[float, float] = (0.05, 0.5)) -> ReleaseEstimate:
+    """``estimate_release`` with the base's mass properties and the robot's mass from a loaded
+    rig (``jamicbot.rig.Rig``); for the run summary's ``release`` entry (``.as_dict()``)."""
+    base = rig.base
+    system_mass = base.mass + sum(j.link.mass for j in rig.arm.joints)
+    return estimate_release(times, Rs, ts, base.mass, base.inertia, window, t_release=t_release,
+                            com=base.com, system_mass=system_mass)

@@ -1,0 +1,268 @@
+"""Attitude coverage: in which base attitudes can each pose method measure the pose?
+
+The paper's stereo method lost the base when it turned after release (both cameras must see
+the same face); its non-stereo method kept it. This study counts, over base attitudes drawn
+uniformly from SO(3) (random unit quaternions, seeded) at the holder position (optionally
+over a box of positions), the fraction in which each method can run:
+
+* visibility: mark m is visible to camera c when it lies in front of the camera, projects
+  inside the image, and the angle between its outward normal and the direction to the camera
+  is below ``max_angle`` (75 deg by default; for a convex base this also stands in for
+  occlusion by the base itself). Only marks meant for a camera (``cameras`` in the rig) are
+  tracked there, so only those count as observations.
+* ``stereo``: >= 3 non-collinear marks visible in both cameras of a pair.
+* ``nonstereo``: the paper's arrangement on a pair of cameras: >= 3 marks for each camera,
+  every mark used in one camera only (shared marks split between them), >= 6 marks in all
+  that are not coplanar.
+* ``joint``: >= 3 non-collinear marks visible in all (the loop runs it from the last
+  frame's pose), and the observation Jacobian well conditioned: the condition number of the
+  column-scaled Jacobian d(pixels)/d(pose) below ``cond_max``.
+
+For every covered attitude the expected pose error is computed from the covariance
+sigma^2 (J^T J)^-1 of the method's observations at pixel noise ``noise_px`` (position: the
+root of the trace of the translation block; rotation: of the rotation block), and the table
+gives the median over the covered attitudes. For stereo and nonstereo this is the information
+their observations carry, a lower bound on their actual error.
+
+Frames: base marks a in the base frame, X_world = R a + x; cameras from the calibration file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import combinations
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from ..geometry import CameraModel, Observation, Pose, methods_available
+from ..geometry.projection import StackedCameras
+
+METHODS = ("stereo", "nonstereo", "joint")
+DEFAULT_MAX_ANGLE_DEG = 75.0
+DEFAULT_COND = 1.0e3
+
+
+@dataclass(frozen=True)
+class Mark:
+    name: str
+    position: np.ndarray  # base frame, m
+    normal: np.ndarray  # base frame, unit
+    cameras: tuple[str, ...]
+
+
+@dataclass
+class CoverageResult:
+    """Per-sample results: attitudes R (N,3,3), positions x (N,3), covered {method: (N,) bool},
+    expected errors {method: (N,) position m / rotation rad, NaN where not covered}."""
+
+    R: np.ndarray
+    x: np.ndarray
+    covered: dict[str, np.ndarray]
+    pos_err: dict[str, np.ndarray]
+    rot_err: dict[str, np.ndarray]
+    params: dict = field(default_factory=dict)
+
+    def fraction(self, method: str) -> float:
+        return float(self.covered[method].mean())
+
+    def median_errors(self, method: str) -> tuple[float, float]:
+        """Median expected (position m, rotation rad) over the covered attitudes (NaN if none)."""
+        c = self.covered[method]
+        if not c.any():
+            return float("nan"), float("nan")
+        return float(np.median(self.pos_err[method][c])), float(np.median(self.rot_err[method][c]))
+
+    def as_dict(self) -> dict:
+        out = {"samples": int(len(self.R)), **self.params}
+        for m in self.covered:
+            p, r = self.median_errors(m)
+            out[m] = {"fraction": self.fraction(m), "pos_err_mm_median": p * 1e3,
+                      "rot_err_deg_median": float(np.degrees(r))}
+        return out
+
+
+def random_rotations(n: int, seed: int = 0) -> np.ndarray:
+    """n rotation matrices uniform over SO(3): normalised Gaussian quaternions (seeded)."""
+    q = np.random.default_rng(seed).normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)
+
+
+def visibility(cams: Sequence[CameraModel], marks: Sequence[Mark], R: np.ndarray, x: np.ndarray,
+               max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(visible (N,C,M) bool, pixels (N,C,M,2), world mark positions (N,M,3)) for base poses
+    R (N,3,3), x (N,3); pixels are NaN behind a camera."""
+    a = np.array([m.position for m in marks])
+    nrm = np.array([m.normal for m in marks])
+    Xw = np.einsum("nij,mj->nmi", R, a) + x[:, None, :]
+    nw = np.einsum("nij,mj->nmi", R, nrm)
+    cos_max = np.cos(np.radians(max_angle_deg))
+    vis = np.zeros((len(R), len(cams), len(marks)), bool)
+    uv = np.full((len(R), len(cams), len(marks), 2), np.nan)
+    for c, cam in enumerate(cams):
+        d = cam.center[None, None, :] - Xw
+        facing = (nw * d).sum(-1) > cos_max * np.linalg.norm(d, axis=-1)
+        flat = Xw.reshape(-1, 3)
+        inside = cam.in_view(flat)
+        front = cam.depth(flat) > 1e-9
+        px = np.full((len(flat), 2), np.nan)
+        px[front] = cam.project(flat[front])
+        uv[:, c] = px.reshape(len(R), len(marks), 2)
+        vis[:, c] = facing & inside.reshape(len(R), len(marks))
+    return vis, uv, Xw
+
+
+def _pose_jacobians(cams: Sequence[CameraModel], Xw: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """d(pixel)/d(pose) (N,C,M,2,6) for every mark in every camera; pose increment (dt, dw) with
+    X = exp([dw]x) (X - x) + x + dt, the order and frame of ``jamicbot.geometry``'s Pose.cov."""
+    N, M, _ = Xw.shape
+    C = len(cams)
+    rows = np.broadcast_to(Xw[:, None], (N, C, M, 3)).reshape(-1, 3)
+    index = np.broadcast_to(np.arange(C)[None, :, None], (N, C, M)).reshape(-1)
+    _, _, Jx = StackedCameras(list(cams), index).project(rows, jacobian=True)  # (rows, 2, 3)
+    r = (np.broadcast_to((Xw - x[:, None, :])[:, None], (N, C, M, 3))).reshape(-1, 3)
+    # d X / d w = -[r]x  ->  J_w = Jx @ (-[r]x) = cross(r, Jx rows)
+    Jw = np.cross(r[:, None, :], Jx)
+    return np.concatenate([Jx, Jw], axis=-1).reshape(N, C, M, 2, 6)
+
+
+def _scaled_cond_and_cov(J: np.ndarray, sigma: float) -> tuple[float, float, float]:
+    """(condition number of the column-scaled J, position error m, rotation error rad)."""
+    H = J.T @ J
+    d = np.sqrt(np.diag(H))
+    if np.any(d <= 0):
+        return np.inf, np.nan, np.nan
+    ev = np.linalg.eigvalsh(H / np.outer(d, d))
+    if ev[0] <= 0:
+        return np.inf, np.nan, np.nan
+    cond = float(np.sqrt(ev[-1] / ev[0]))
+    try:
+        cov = sigma**2 * np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return np.inf, np.nan, np.nan
+    return cond, float(np.sqrt(max(np.trace(cov[:3, :3]), 0.0))), float(np.sqrt(max(np.trace(cov[3:, 3:]), 0.0)))
+
+
+def _nonstereo_split(cand_a: np.ndarray, cand_b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Marks for camera A and for camera B (disjoint, >= 3 each), shared ones split; None if impossible."""
+    only_a, only_b, shared = cand_a & ~cand_b, cand_b & ~cand_a, np.flatnonzero(cand_a & cand_b)
+    need_a, need_b = max(0, 3 - only_a.sum()), max(0, 3 - only_b.sum())
+    if need_a + need_b > len(shared):
+        return None
+    use_a, use_b = only_a.copy(), only_b.copy()
+    use_a[shared[:need_a]] = True
+    rest = shared[need_a:]
+    use_b[rest[:need_b]] = True
+    for k, i in enumerate(rest[need_b:]):  # the spare shared marks, alternately
+        (use_a if k % 2 == 0 else use_b)[i] = True
+    return use_a, use_b
+
+
+def coverage(cams: Mapping[str, CameraModel], marks: Sequence[Mark], center: Sequence[float], *,
+             samples: int = 2000, box: Sequence[float] = (0.0, 0.0, 0.0), noise_px: float = 0.3,
+             cond_max: float = DEFAULT_COND, max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG,
+             seed: int = 0) -> CoverageResult:
+    """Coverage of ``samples`` uniform attitudes at ``center`` (+ uniform offsets in ``box``, m)."""
+    if samples < 1:
+        raise ValueError("samples must be at least 1")
+    names = list(cams)
+    if len(names) < 2:
+        raise ValueError("coverage needs two or more cameras")
+    for m in marks:
+        unknown = set(m.cameras) - set(names)
+        if unknown:
+            raise ValueError(f"mark {m.name} is meant for camera(s) {sorted(unknown)} not in the calibration")
+    cam_list = [cams[n] for n in names]
+    rng = np.random.default_rng(seed + 1)
+    R = random_rotations(samples, seed)
+    x = np.asarray(center, float)[None, :] + (rng.random((samples, 3)) - 0.5) * np.asarray(box, float)[None, :]
+    vis, uv, Xw = visibility(cam_list, marks, R, x, max_angle_deg)
+    meant = np.array([[n in m.cameras for m in marks] for n in names])  # (C, M)
+    obs = vis & meant[None]
+    J = _pose_jacobians(cam_list, Xw, x)
+    marks_base = {m.name: m.position for m in marks}
+    pairs = list(combinations(range(len(names)), 2))
+
+    covered = {k: np.zeros(samples, bool) for k in METHODS}
+    pos_err = {k: np.full(samples, np.nan) for k in METHODS}
+    rot_err = {k: np.full(samples, np.nan) for k in METHODS}
+
+    def record(method: str, k: int, rows: list[tuple[int, int]], require_cond: bool) -> None:
+        Jk = np.concatenate([J[k, c, m] for c, m in rows])
+        cond, pe, re = _scaled_cond_and_cov(Jk, noise_px)
+        if require_cond and not cond < cond_max:
+            return
+        covered[method][k] = True
+        pos_err[method][k], rot_err[method][k] = pe, re
+
+    for k in range(samples):
+        if not obs[k].any():
+            continue
+
+        def observe(rows: list[tuple[int, int]]) -> list[Observation]:
+            return [Observation(names[c], marks[m].name, uv[k, c, m]) for c, m in rows]
+
+        seen = [(int(c), int(m)) for c, m in zip(*np.nonzero(obs[k]))]
+        # the loop runs the joint method from the last frame's pose: a prior is always there
+        prior = Pose(R[k], x[k], 0.0, np.eye(6), "joint", [], np.zeros((0, 2)))
+        if methods_available(cams, marks_base, observe(seen), prior=prior)["joint"]:
+            record("joint", k, seen, require_cond=True)
+        for a, b in pairs:
+            both = np.flatnonzero(obs[k, a] & obs[k, b])
+            if not covered["stereo"][k] and len(both) >= 3:
+                rows = [(c, int(m)) for m in both for c in (a, b)]
+                if methods_available(cams, marks_base, observe(rows))["stereo"]:
+                    record("stereo", k, rows, require_cond=False)
+            split = None if covered["nonstereo"][k] else _nonstereo_split(obs[k, a], obs[k, b])
+            if split is not None:
+                rows = [(a, int(m)) for m in np.flatnonzero(split[0])] + [(b, int(m)) for m in np.flatnonzero(split[1])]
+                if methods_available(cams, marks_base, observe(rows))["nonstereo"]:
+                    record("nonstereo", k, rows, require_cond=False)
+    params = {"center": [float(v) for v in center], "box": [float(v) for v in box], "noise_px": float(noise_px),
+              "cond_max": float(cond_max), "max_angle_deg": float(max_angle_deg), "seed": int(seed)}
+    return CoverageResult(R, x, covered, pos_err, rot_err, params)
+
+
+def marks_from_rig(rig) -> list[Mark]:
+    """The base marks of a loaded rig (``jamicbot.rig.Rig``)."""
+    return [Mark(m.name, np.array(m.position, float), np.array(m.normal, float), tuple(m.cameras))
+            for m in rig.base.marks]
+
+
+def coverage_map(result: CoverageResult, path, title: str = "", bins: tuple[int, int] = (24, 12)):
+    """PNG of the fraction covered per (yaw, pitch) cell (roll averaged out), one panel per method."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .series import rpy
+
+    ang = np.degrees(rpy(result.R))
+    yaw, pitch = ang[:, 2], ang[:, 1]
+    ye = np.linspace(-180, 180, bins[0] + 1)
+    pe = np.linspace(-90, 90, bins[1] + 1)
+    total, _, _ = np.histogram2d(yaw, pitch, [ye, pe])
+    methods = list(result.covered)
+    fig = Figure(figsize=(5.2 * len(methods), 3.6), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(methods), squeeze=False)[0]
+    im = None
+    for ax, m in zip(axes, methods):
+        hit, _, _ = np.histogram2d(yaw[result.covered[m]], pitch[result.covered[m]], [ye, pe])
+        frac = np.where(total > 0, hit / np.maximum(total, 1), np.nan)
+        im = ax.pcolormesh(ye, pe, frac.T, vmin=0, vmax=1, cmap="viridis")
+        p, r = result.median_errors(m)
+        ax.set_title(f"{m}: {100 * result.fraction(m):.1f} % covered\nmedian error {p * 1e3:.2f} mm, "
+                     f"{np.degrees(r):.2f} deg", fontsize=9)
+        ax.set_xlabel("yaw (deg)")
+        ax.set_ylabel("pitch (deg)")
+    fig.colorbar(im, ax=list(axes), label="fraction of attitudes (roll averaged)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.savefig(path)
+    return path
