@@ -217,3 +217,40 @@ def test_truncated_anywhere_reads_a_prefix(tmp_path: Path) -> None:
         assert len(frames) >= last
         last = len(frames)
     assert last >= 150  # the last cut loses at most the summary section and the last chunk
+
+
+def test_bad_image_costs_only_that_image(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    real = telemetry._encode_jpeg
+
+    def flaky(image, quality):
+        if image[0, 0] == 7:
+            raise TelemetryError("encoder failed")
+        return real(image, quality)
+
+    monkeypatch.setattr(telemetry, "_encode_jpeg", flaky)
+    with TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None) as w:
+        for i in range(10):
+            w.log_image(i / 60, np.full((8, 8), i, np.uint8))
+            w.log("/events", i / 60, {"kind": "tick"})
+        path = w.close(None)
+    assert w.stats.images_dropped == 1 and w.stats.images_written == 9 and w.error is None
+    log = read_log(path)
+    assert len(log["/events"]) == 10 and len(log["/canvas"]) == 9 and log.complete
+
+
+def test_write_failure_is_reported_at_close(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    w = TelemetryWriter(tmp_path, "test", rig_text=RIG_TEXT, calibration_text=None, flush_interval=0.01).start()
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(telemetry.os, "fsync", full_disk)
+    t0 = time.perf_counter()
+    for i in range(2000):
+        w.log("/timing", i / 60, {"frame": i, "latency": 0.005, "deadline_miss": False})
+        if i % 100 == 0:
+            time.sleep(0.02)
+    assert time.perf_counter() - t0 < 2.0  # the loop never waits on the failed writer
+    assert isinstance(w.error, OSError)
+    with pytest.raises(TelemetryError, match="No space left"):
+        w.close(None)

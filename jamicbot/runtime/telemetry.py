@@ -16,6 +16,9 @@ Design (what the loop pays and what can be lost):
   bounded: an image is dropped (and counted in ``stats.images_dropped``) when ``queue_size``
   images are already waiting, or when the waiting images hold ``IMAGE_BACKLOG_BYTES`` or more.
   So under overload the file loses canvases, never tracks, poses, commands, events or timing.
+  An image that fails to encode is counted as dropped too. A write failure (disk full, I/O
+  error) stops writing: later messages are discarded without growing memory, ``error`` tells
+  why, and ``close`` raises ``TelemetryError``.
 * ``log`` hands the message dict over: do not mutate it afterwards. ``log_image`` copies the
   array (the caller may reuse its canvas buffer); a dropped image costs no copy.
 * Crash survival: every ``flush_interval`` seconds the writer ends the MCAP chunk in progress,
@@ -227,7 +230,7 @@ class TelemetryWriter:
         Never blocks: returns False when the image was dropped because the writer is behind.
         The array is copied; JPEG encoding happens in the writer thread.
         """
-        if image.dtype != np.uint8 or image.ndim not in (2, 3):
+        if image.dtype != np.uint8 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3))):
             raise ValueError(f"log_image needs a uint8 HxW or HxWx3 image, got {image.dtype} {image.shape}")
         if self._closing:
             raise TelemetryError(f"{self.path}: log_image() after close()")
@@ -294,8 +297,14 @@ class TelemetryWriter:
     def __enter__(self) -> "TelemetryWriter":
         return self.start()
 
-    def __exit__(self, *exc: object) -> None:
-        self.close(None)
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close(None)
+            return
+        try:  # the run's own exception matters more than the log's
+            self.close(None)
+        except TelemetryError as e:
+            log_.error("%s", e)
 
     # ------------------------------------------------------------------ writer thread
 
@@ -318,7 +327,13 @@ class TelemetryWriter:
             with self._img_lock:
                 self._img_waiting -= 1
                 self._img_bytes -= payload.nbytes
-            jpeg = _encode_jpeg(payload, self.jpeg_quality)
+            try:
+                jpeg = _encode_jpeg(payload, self.jpeg_quality)
+            except Exception as e:  # a bad image costs that image, not the log
+                with self._img_lock:
+                    self._images_dropped += 1
+                log_.warning("telemetry: canvas at t=%.3f s not recorded: %s", t, e)
+                return
             message = {"timestamp": schemas.stamp(ns), "frame_id": "canvas",
                        "data": base64.b64encode(jpeg).decode("ascii"), "format": "jpeg"}
         elif topic.startswith("/pose/") and not topic.endswith("/quality"):
