@@ -40,6 +40,7 @@ import base64
 import collections
 import logging
 import os
+import re
 import threading
 import time
 from dataclasses import asdict, dataclass
@@ -96,7 +97,8 @@ def _encode_jpeg(image: np.ndarray, quality: int) -> bytes:
 def log_file_name(rig_name: str, start_ns: int) -> str:
     """``jamicbot-<rig>-<UTC start, YYYYmmddTHHMMSSZ>.mcap``."""
     stamp = datetime.fromtimestamp(start_ns / 1e9, tz=timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    return f"jamicbot-{rig_name}-{stamp}.mcap"
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", rig_name) or "rig"
+    return f"jamicbot-{safe}-{stamp}.mcap"
 
 
 class TelemetryWriter:
@@ -175,7 +177,11 @@ class TelemetryWriter:
             return self
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "xb")
+            while self._file is None:
+                try:
+                    self._file = open(self.path, "xb")
+                except FileExistsError:  # taken since construction: the next free name
+                    self.path = self._free_path(self.path)
         except OSError as e:
             raise TelemetryError(f"{self.path}: cannot create the log: {e.strerror or e}") from None
         w = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
