@@ -254,3 +254,24 @@ def test_write_failure_is_reported_at_close(tmp_path: Path, monkeypatch: pytest.
     assert isinstance(w.error, OSError)
     with pytest.raises(TelemetryError, match="No space left"):
         w.close(None)
+
+
+def test_message_builders() -> None:
+    from jamicbot.geometry import Pose
+    from jamicbot.vision import Track
+
+    tm = schemas.tracks_message({"left/F1": Track((10.0, 20.5), 0.9, False), "right/R2": Track((5.0, 6.0), 0.2, True,
+                                                                                                "low score")}, 16)
+    assert tm["windows"][1] == {"name": "right/R2", "camera": "right", "u": 5.0, "v": 6.0, "score": 0.2,
+                                "lost": True, "reason": "low score"}
+    _check({"t": 0.0, **tm}, schemas.TRACKS, "tracks")
+    pose = Pose(np.eye(3), np.zeros(3), 0.25, np.diag([1e-8] * 3 + [1e-6] * 3), "joint",
+                [("left", "F1")] * 7, np.zeros((7, 2)))
+    q = schemas.pose_quality_message("joint", pose)
+    assert q["ok"] and q["used"] == 7 and q["cov_diag"][3] == pytest.approx(1e-6)
+    bad = schemas.pose_quality_message("stereo", None, "2 marks seen by both cameras")
+    assert not bad["ok"] and bad["error"].startswith("2 marks")
+    for m in (q, bad):
+        _check({"t": 0.0, **m}, schemas.POSE_QUALITY, "quality")
+    R = np.array([[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]])
+    assert schemas.matrix_from_quat(schemas.quat_from_matrix(R)) == pytest.approx(R, abs=1e-12)

@@ -89,7 +89,8 @@ POSE_QUALITY = _obj(
         "method": {"type": "string"},
         "ok": {"type": "boolean"},
         "rms_px": {"type": ["number", "null"]},
-        "cov_diag": {**_NUM_LIST, "description": "6 variances: t_x, t_y, t_z (m^2), w_x, w_y, w_z (rad^2)"},
+        "cov_diag": {"type": ["array", "null"], "items": {"type": ["number", "null"]},
+                     "description": "6 variances: t_x, t_y, t_z (m^2), w_x, w_y, w_z (rad^2)"},
         "used": {"type": "integer", "minimum": 0, "description": "observations used"},
         "error": {"type": ["string", "null"], "description": "why the method could not run"},
     },
@@ -279,6 +280,26 @@ def pose_from_message(msg: dict) -> tuple[np.ndarray, np.ndarray]:
     p = msg["pose"]["position"]
     o = msg["pose"]["orientation"]
     return matrix_from_quat([o["x"], o["y"], o["z"], o["w"]]), np.array([p["x"], p["y"], p["z"]], dtype=float)
+
+
+def tracks_message(tracks: dict, template: int) -> dict:
+    """A ``/tracks`` body from ``{"camera/mark": Track}`` (``jamicbot.vision.Track``: uv, score, lost, reason)."""
+    windows = []
+    for name, tr in tracks.items():
+        camera = name.split("/", 1)[0] if "/" in name else ""
+        u, v = (float(tr.uv[0]), float(tr.uv[1])) if tr.uv is not None else (None, None)
+        windows.append({"name": name, "camera": camera, "u": u, "v": v, "score": float(tr.score),
+                        "lost": bool(tr.lost), "reason": tr.reason or None})
+    return {"windows": windows, "size": int(template)}
+
+
+def pose_quality_message(method: str, pose: Any = None, error: str | None = None) -> dict:
+    """A ``/pose/<method>/quality`` body from a ``jamicbot.geometry.Pose`` or the reason it failed."""
+    if pose is None:
+        return {"method": method, "ok": False, "rms_px": None, "cov_diag": None, "used": 0,
+                "error": error or "no pose"}
+    return {"method": method, "ok": True, "rms_px": float(pose.rms_px),
+            "cov_diag": [float(x) for x in np.diag(pose.cov)], "used": len(pose.used), "error": None}
 
 
 def _plain(v: Any) -> Any:
