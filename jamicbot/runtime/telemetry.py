@@ -28,6 +28,11 @@ Design (what the loop pays and what can be lost):
   are written as MCAP attachments (``rig.yaml``, ``calibration.yaml``) and the run facts as a
   metadata record (``jamicbot``) before the first message, and fsynced at ``start``.
 
+Chunking choice (measured with ``tools/bench/telemetry.py``, 60 Hz, 1280x480 canvases): zstd
+chunks, cut at every flush (and at ``CHUNK_SIZE``): 13.6 kB per frame against 21.4 kB with lz4
+and 26.5 kB uncompressed, at the same loop cost; base64 JPEG text compresses well. A chunk is
+written only when it is complete, so a crash never leaves half a chunk that hides earlier data.
+
 Timestamps: a message at run-clock time ``t`` (s) gets ``log_time = publish_time =
 clock_origin_ns + round(t * 1e9)`` (ns); ``clock_origin_ns`` defaults to the Unix time at
 construction, so the run clock's zero maps to the start of the run. ``foxglove`` messages get
