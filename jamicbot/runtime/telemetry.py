@@ -30,8 +30,9 @@ Design (what the loop pays and what can be lost):
 
 Chunking choice (measured with ``tools/bench/telemetry.py``, 60 Hz, 1280x480 canvases): zstd
 chunks, cut at every flush (and at ``CHUNK_SIZE``): 13.6 kB per frame against 21.4 kB with lz4
-and 26.5 kB uncompressed, at the same loop cost; base64 JPEG text compresses well. A chunk is
-written only when it is complete, so a crash never leaves half a chunk that hides earlier data.
+and 26.5 kB uncompressed, at the same loop cost; base64 JPEG text compresses well. Chunks reach
+the file whole, one write per flush, so a crash mid-write leaves at most one torn chunk at the
+end, which the reader drops; everything before it reads back.
 
 Timestamps: a message at run-clock time ``t`` (s) gets ``log_time = publish_time =
 clock_origin_ns + round(t * 1e9)`` (ns); ``clock_origin_ns`` defaults to the Unix time at
