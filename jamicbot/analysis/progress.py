@@ -44,6 +44,8 @@ class Progress:
         self.stream.flush()
 
     def close(self) -> None:
+        """Draw the finished bar and end its line."""
+        self.done = self.total
         if self.enabled:
             self._draw()
             self.stream.write("\n")
