@@ -52,7 +52,7 @@ Limits = Annotated[tuple[Real, Real], AfterValidator(_limits)]
 """A closed interval [lower, upper]."""
 
 
-def _inertia(v: list[float]) -> tuple[float, ...]:
+def _inertia(v: tuple[float, ...]) -> tuple[float, ...]:
     if len(v) == 3:
         v = [v[0], v[1], v[2], 0.0, 0.0, 0.0]
     if len(v) != 6:
@@ -70,7 +70,7 @@ def _inertia(v: list[float]) -> tuple[float, ...]:
     return tuple(float(x) for x in v)
 
 
-Inertia = Annotated[list[Real], AfterValidator(_inertia)]
+Inertia = Annotated[tuple[Real, ...], AfterValidator(_inertia)]
 """Inertia about the centre of mass, kg m^2: [ixx, iyy, izz] or [ixx, iyy, izz, ixy, ixz, iyz]."""
 
 
