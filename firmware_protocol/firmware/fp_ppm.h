@@ -1,0 +1,55 @@
+/* PPM frame scheduler for a transmitter's trainer port, behind a timer abstraction.
+ *
+ * A frame is one mark of mark_us at the start of each channel, channel i's mark starting
+ * us[i] after channel i-1's, then a final mark and the sync gap: the frame is frame_us long,
+ * or longer when the channels leave less than min_sync_us from the start of the final mark
+ * to the start of the next frame. The timer ISR calls fp_ppm_next() at each compare match:
+ * it drives the returned level and schedules the next match `delay` us later. New channel
+ * values are latched at frame starts only, so a frame never mixes two commands. */
+#ifndef FP_PPM_H
+#define FP_PPM_H
+
+#include <stdint.h>
+
+#include "fp_proto.h"
+
+#define FP_PPM_MAX_EDGES (2 * FP_MAX_CHANNELS + 2)
+
+typedef struct {
+    uint8_t channels;     /* 1..FP_MAX_CHANNELS */
+    uint16_t frame_us;    /* nominal frame length, 22500 */
+    uint16_t mark_us;     /* separator mark, 300..400 */
+    uint16_t min_sync_us; /* shortest sync period (final mark start to next frame), e.g. 4000 */
+    uint8_t mark_level;   /* output level during a mark (0 for most trainer ports) */
+} fp_ppm_cfg;
+
+typedef struct {
+    uint32_t at_us; /* from the frame start */
+    uint8_t level;
+} fp_ppm_edge;
+
+/* 0 for a usable configuration, FP_ERR_RANGE otherwise (mark 300..400 us, channels 1..16,
+ * min sync > mark, the nominal frame longer than channels * FP_US_MAX + min sync is not required). */
+int fp_ppm_check(const fp_ppm_cfg *cfg);
+
+/* The edges of one frame for pulse widths us[0..channels) (each clamped to FP_US_MIN..FP_US_MAX
+ * and to at least 2 * mark_us); returns the edge count and the frame length in *frame_us. */
+uint8_t fp_ppm_frame(const fp_ppm_cfg *cfg, const uint16_t *us, fp_ppm_edge *edges, uint32_t *frame_us);
+
+typedef struct {
+    fp_ppm_cfg cfg;
+    uint16_t pending[FP_MAX_CHANNELS]; /* written by fp_ppm_set, latched at a frame start */
+    fp_ppm_edge edges[FP_PPM_MAX_EDGES];
+    uint8_t n_edges, idx;
+    uint32_t frame_len;
+    uint32_t frames; /* frames started */
+} fp_ppm_sched;
+
+void fp_ppm_init(fp_ppm_sched *s, const fp_ppm_cfg *cfg, const uint16_t *initial_us);
+/* New pulse widths for the next frame. Call with the timer interrupt masked (hal_lock). */
+void fp_ppm_set(fp_ppm_sched *s, const uint16_t *us);
+/* At a compare match: *level is the output level to drive now; returns the delay (us) until
+ * the next call. The first call starts a frame. */
+uint32_t fp_ppm_next(fp_ppm_sched *s, uint8_t *level);
+
+#endif
