@@ -178,7 +178,8 @@ class RadioCrsfCfg(_Actuator):
     type: Literal["radio-crsf"]
     port: str
     baud: int = Field(400_000, gt=0)
-    packet_rate: Positive = Field(150.0, description="frames per second sent to the module, Hz")
+    packet_rate: Positive = Field(150.0, le=1000.0, description="frames per second sent to the module, Hz")
+    address: Literal[0xC8, 0xEE] = Field(0xEE, description="CRSF address byte: 0xEE a TX module, 0xC8 a flight controller")
 
 
 ActuatorCfg = Annotated[
@@ -213,6 +214,12 @@ class GpioTriggerCfg(Strict):
     bias: Literal["as-is", "disabled", "pull-up", "pull-down"] = "as-is"
     active_low: bool = False
     debounce: NonNegative = Field(0.005, description="debounce period, s")
+    debounce_in: Literal["software", "kernel"] = Field(
+        "software",
+        description="software: the first edge is reported with its kernel timestamp and later edges within the "
+                    "debounce period are ignored; kernel: libgpiod's debounce_period (the edge is stamped when "
+                    "the line has been stable for the period, so it comes later)",
+    )
 
 
 class SerialTriggerCfg(Strict):
@@ -224,6 +231,7 @@ class SerialTriggerCfg(Strict):
     mode: Literal["byte", "line", "modem"] = "byte"
     pattern: str | None = Field(None, description="byte mode: one character or 0xNN; line mode: a regular expression")
     modem_line: Literal["CTS", "DSR", "CD", "RI"] | None = None
+    debounce: NonNegative = Field(0.005, description="edges closer than this to the last one are bounces, s")
 
     @model_validator(mode="after")
     def _mode_fields(self) -> "SerialTriggerCfg":
@@ -239,7 +247,9 @@ class BridgeTriggerCfg(Strict):
 
     type: Literal["bridge"]
     port: str | None = Field(None, description="bridge port; default the radio-bridge actuator's")
+    baud: int = Field(115_200, gt=0, description="with port: the bridge's baud rate")
     input: int = Field(0, ge=0, le=7, description="bridge input number")
+    edge: Literal["rising", "falling"] = Field("rising", description="rising = the input becoming active")
 
 
 TriggerCfg = Annotated[
@@ -285,9 +295,10 @@ class BridgeHolderCfg(Strict):
     """The bridge MCU drives the holder output."""
 
     type: Literal["bridge"]
-    port: str | None = None
+    port: str | None = Field(None, description="bridge port; default the radio-bridge actuator's")
+    baud: int = Field(115_200, gt=0, description="with port: the bridge's baud rate")
     mode: Literal["pulse", "level"] = "pulse"
-    pulse: Positive = 0.1
+    pulse: Positive = Field(0.1, le=65.0, description="pulse length, s")
 
 
 class ServoChannelHolderCfg(Strict):
@@ -296,8 +307,10 @@ class ServoChannelHolderCfg(Strict):
     type: Literal["servo-channel"]
     channel: int | None = Field(None, ge=1, le=16)
     id: int | None = Field(None, ge=0, le=252)
-    closed_us: Positive = 1000.0
-    open_us: Positive = 2000.0
+    closed_us: Positive = Field(1000.0, description="radio channel: pulse with the holder closed, us")
+    open_us: Positive = Field(2000.0, description="radio channel: pulse that opens the holder, us")
+    closed_angle: Real = Field(0.0, description="bus servo: device angle with the holder closed, rad")
+    open_angle: Real = Field(1.0, description="bus servo: device angle that opens the holder, rad")
 
     @model_validator(mode="after")
     def _one_target(self) -> "ServoChannelHolderCfg":

@@ -1,0 +1,1 @@
+"""Byte-level device emulators on pseudo-terminals, for tests and the bench."""

@@ -1,0 +1,220 @@
+"""An emulator of the transmitter-bridge firmware on a pseudo-terminal.
+
+It speaks the bridge protocol (firmware_protocol/SPEC.md) with the firmware's behaviour:
+hello/version, channel frames, heartbeat -> status, config, holder commands with pulse end,
+the failsafe after ``failsafe_timeout`` without a channel frame (and an unsolicited status at
+each change), nacks for bad values, and trigger events on ``press``. Its MCU clock is
+``time.monotonic`` in microseconds plus ``clock_offset_us``, times ``1 + drift_ppm * 1e-6``,
+wrapping at 2^32.
+
+    with BridgeEmulator(channels=8) as emu:
+        port = emu.path              # give this to the radio-bridge actuator
+        emu.press(0)                 # a rising edge on input 0, stamped now
+        emu.outputs                  # the channel values the PPM would send now (us)
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass
+
+import firmware_protocol as fp
+
+DEFAULT_FAILSAFE_US = 1500
+
+
+@dataclass(frozen=True)
+class Received:
+    """A message the emulator received, with its host monotonic time (s)."""
+
+    t: float
+    msg: fp.Message
+
+
+class BridgeEmulator:
+    """The bridge firmware on a pty; ``path`` is the device to open."""
+
+    def __init__(
+        self,
+        channels: int = 8,
+        inputs: int = 2,
+        failsafe_timeout: float = 0.25,
+        proto: int = fp.PROTOCOL_VERSION,
+        firmware: tuple[int, int, int] = (1, 0, 0),
+        clock_offset_us: int = 3_000_000_000,
+        drift_ppm: float = 0.0,
+        reply_delay: float = 0.0,
+    ) -> None:
+        self.n_channels, self.n_inputs = channels, inputs
+        self.proto, self.firmware = proto, firmware
+        self.clock_offset_us, self.drift_ppm = clock_offset_us, drift_ppm
+        self.reply_delay = reply_delay
+        self.failsafe_timeout = failsafe_timeout
+        self.debounce_us = 5000
+        self.failsafe_us = [DEFAULT_FAILSAFE_US] * channels
+        self.commanded = [DEFAULT_FAILSAFE_US] * channels
+        self.failsafe = True  # until the first valid channel frame, as the firmware
+        self.configured = False
+        self.channels_seen = False
+        self.last_seq = 0
+        self.frame_errors = 0
+        self.holder_level = 0
+        self.holder_end: float | None = None
+        self.input_levels = [0] * inputs
+        self.edge_counts = [0] * inputs
+        self.received: list[Received] = []
+        self.holder_commands: list[Received] = []
+        self.failsafe_events: list[tuple[float, bool]] = []
+        self.silent = False  # True: read and drop everything, answer nothing (a hung bridge)
+        self._last_frame = time.monotonic()
+        self._decoder = fp.Decoder()
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._master = self._slave = -1
+        self.path = ""
+
+    # -- lifecycle -------------------------------------------------------------------------
+
+    def start(self) -> str:
+        """Open the pty and start answering; returns the path of the device to open."""
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        self.path = os.ttyname(self._slave)
+        self._last_frame = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="bridge-emulator", daemon=True)
+        self._thread.start()
+        return self.path
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                os.close(fd)
+        self._master = self._slave = -1
+
+    def __enter__(self) -> "BridgeEmulator":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- what a test looks at ------------------------------------------------------------
+
+    def micros(self, t: float | None = None) -> int:
+        """The MCU clock (us, wrapping at 2^32) at host monotonic time ``t`` (default now)."""
+        t = time.monotonic() if t is None else t
+        return int(t * 1e6 * (1.0 + self.drift_ppm * 1e-6) + self.clock_offset_us) & 0xFFFFFFFF
+
+    @property
+    def outputs(self) -> list[int]:
+        """The pulse widths the PPM sends now (us): the failsafe values during a failsafe."""
+        with self._lock:
+            return list(self.failsafe_us if self.failsafe else self.commanded)
+
+    def messages(self, kind: type) -> list[Received]:
+        with self._lock:
+            return [r for r in self.received if isinstance(r.msg, kind)]
+
+    def press(self, input: int = 0, edge: int = fp.RISING, t: float | None = None) -> int:
+        """An input edge at host monotonic time ``t`` (default now): sends a trigger event; returns its MCU time."""
+        if not 0 <= input < self.n_inputs:
+            raise ValueError(f"input {input} outside 0..{self.n_inputs - 1}")
+        with self._lock:
+            self.input_levels[input] = 1 if edge == fp.RISING else 0
+            self.edge_counts[input] = (self.edge_counts[input] + 1) & 0xFFFF
+            us = self.micros(t)
+            self._send(fp.TriggerEvent(input=input, edge=edge, time_us=us, count=self.edge_counts[input]))
+        return us
+
+    # -- the firmware ----------------------------------------------------------------------
+
+    def _send(self, msg: fp.Message) -> None:
+        if self.silent or self._master < 0:
+            return
+        if self.reply_delay:
+            time.sleep(self.reply_delay)
+        try:
+            os.write(self._master, fp.encode(msg))
+        except OSError:
+            pass
+
+    def _status(self, token: int) -> fp.Status:
+        flags = ((fp.FLAG_FAILSAFE if self.failsafe else 0) | (fp.FLAG_HOLDER if self.holder_level else 0)
+                 | (fp.FLAG_CONFIGURED if self.configured else 0) | (fp.FLAG_CHANNELS_SEEN if self.channels_seen else 0))
+        levels = sum(lvl << i for i, lvl in enumerate(self.input_levels))
+        return fp.Status(token=token, time_us=self.micros(), flags=flags, last_seq=self.last_seq,
+                         frame_errors=min(self.frame_errors, 0xFFFF), inputs=levels)
+
+    def _set_failsafe(self, on: bool, now: float) -> None:
+        self.failsafe = on
+        self.failsafe_events.append((now, on))
+        self._send(self._status(0))
+
+    def _handle(self, msg: fp.Message, now: float) -> None:
+        self.received.append(Received(now, msg))
+        if isinstance(msg, fp.Hello):
+            major, minor, patch = self.firmware
+            self._send(fp.Version(proto=self.proto, fw_major=major, fw_minor=minor, fw_patch=patch,
+                                  channels=self.n_channels, inputs=self.n_inputs, token=msg.token,
+                                  time_us=self.micros()))
+        elif isinstance(msg, fp.SetChannels):
+            if len(msg.us) > self.n_channels or not all(fp.US_MIN <= u <= fp.US_MAX for u in msg.us):
+                self._send(fp.Nack(of=msg.TYPE, reason=fp.NACK_RANGE, token=msg.seq))
+                return
+            self.commanded[:len(msg.us)] = msg.us
+            self.last_seq, self.channels_seen, self._last_frame = msg.seq, True, now
+            if self.failsafe:
+                self._set_failsafe(False, now)
+        elif isinstance(msg, fp.Heartbeat):
+            self._send(self._status(msg.token))
+        elif isinstance(msg, fp.Config):
+            if (not 20 <= msg.failsafe_ms <= 10000 or msg.debounce_us > 50000 or len(msg.failsafe_us) > self.n_channels
+                    or not all(fp.US_MIN <= u <= fp.US_MAX for u in msg.failsafe_us)):
+                self._send(fp.Nack(of=msg.TYPE, reason=fp.NACK_RANGE))
+                return
+            self.failsafe_timeout = msg.failsafe_ms / 1000.0
+            self.debounce_us = msg.debounce_us
+            self.failsafe_us[:len(msg.failsafe_us)] = msg.failsafe_us
+            self.configured = True
+            self._send(fp.Ack(of=msg.TYPE))
+        elif isinstance(msg, fp.HolderCommand):
+            if msg.level > 1 or (msg.level == 0 and msg.pulse_ms > 0):
+                self._send(fp.Nack(of=msg.TYPE, reason=fp.NACK_RANGE))
+                return
+            self.holder_commands.append(Received(now, msg))
+            self.holder_level = msg.level
+            self.holder_end = now + msg.pulse_ms / 1000.0 if msg.pulse_ms else None
+            self._send(fp.Ack(of=msg.TYPE))
+        else:
+            self._send(fp.Nack(of=msg.TYPE, reason=fp.NACK_TYPE))
+
+    def _tick(self, now: float) -> None:
+        if not self.failsafe and now - self._last_frame >= self.failsafe_timeout:
+            self._set_failsafe(True, now)
+        if self.holder_end is not None and now >= self.holder_end:
+            self.holder_level, self.holder_end = 0, None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._master], [], [], 0.002)
+                data = os.read(self._master, 4096) if ready else b""
+            except OSError:
+                data = b""
+                time.sleep(0.002)
+            now = time.monotonic()
+            with self._lock:
+                if data and not self.silent:
+                    errors = self._decoder.error_count
+                    for msg in self._decoder.feed(data):
+                        self._handle(msg, now)
+                    self.frame_errors += self._decoder.error_count - errors
+                self._tick(now)

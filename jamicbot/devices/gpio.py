@@ -1,0 +1,231 @@
+"""GPIO trigger input and holder output through libgpiod v2 (the ``gpiod`` Python binding).
+
+Edges carry the kernel's timestamps (``EdgeEvent.timestamp_ns``, CLOCK_MONOTONIC, the clock
+of ``time.monotonic_ns``), so the latency of an edge is ``time.monotonic_ns() -
+timestamp_ns`` when it is read, and its time on the device clock is ``clock.now() -
+latency``. The ``gpiod`` module is a constructor argument so tests can pass a fake with the
+same API (``Chip``, ``LineSettings``, ``line.Direction/Edge/Bias/Value``, ``EdgeEvent.Type``).
+"""
+
+from __future__ import annotations
+
+import errno
+import threading
+import time
+from datetime import timedelta
+from types import ModuleType
+from typing import Any
+
+from ..clock import Clock
+from .base import HolderOutput, TriggerEvent, TriggerInput
+from .errors import DeviceError, DeviceNotFound
+
+CONSUMER = "jamicbot"
+
+
+def _module(gpiod: ModuleType | None) -> Any:
+    if gpiod is not None:
+        return gpiod
+    try:
+        import gpiod as real
+    except ImportError as e:
+        raise DeviceError(f"the gpiod package (libgpiod v2 binding) is missing ({e}); pip install 'gpiod>=2.1'") from None
+    return real
+
+
+def request_line(gpiod: Any, chip_path: str, line: int | str, settings: Any, name: str) -> tuple[Any, int]:
+    """Request one line (an offset or a name resolved via the chip); returns (request, offset)."""
+    try:
+        chip = gpiod.Chip(chip_path)
+    except FileNotFoundError:
+        raise DeviceNotFound(f"no GPIO chip {chip_path}; list the chips with `gpiodetect` (ls /dev/gpiochip*) "
+                             "and set chip in the rig file", name) from None
+    except PermissionError:
+        raise DeviceError(f"permission denied on {chip_path}; add the user to the gpio group (or a udev rule "
+                          "giving it access to /dev/gpiochip*)", name) from None
+    except OSError as e:
+        raise DeviceError(f"cannot open GPIO chip {chip_path}: {e}", name) from None
+    try:
+        try:
+            offset = chip.line_offset_from_id(line)
+        except (OSError, ValueError):
+            raise DeviceNotFound(f"no line {line!r} on {chip_path}; list the lines with `gpioinfo {chip_path}`",
+                                 name) from None
+        try:
+            req = chip.request_lines(config={offset: settings}, consumer=CONSUMER)
+        except PermissionError:
+            raise DeviceError(f"permission denied requesting line {line!r} on {chip_path}; add the user to "
+                              "the gpio group", name) from None
+        except OSError as e:
+            if e.errno == errno.EBUSY:
+                try:
+                    who = chip.get_line_info(offset).consumer or "?"
+                except OSError:
+                    who = "?"
+                raise DeviceError(f"line {line!r} on {chip_path} is busy (used by {who!r}); free it or pick "
+                                  "another line", name) from None
+            raise DeviceError(f"cannot request line {line!r} on {chip_path}: {e}", name) from None
+    finally:
+        chip.close()
+    return req, offset
+
+
+class GpioTrigger(TriggerInput):
+    """A GPIO input line; the configured edge (in the line's active sense when ``active_low``) counts."""
+
+    backend = "gpio"
+
+    def __init__(self, name: str, chip: str, line: int | str, edge: str = "rising", bias: str = "as-is",
+                 active_low: bool = False, debounce: float = 0.005, debounce_in: str = "software",
+                 clock: Clock | None = None, gpiod: ModuleType | None = None) -> None:
+        super().__init__(name, clock)
+        self.chip, self.line, self.edge, self.bias = chip, line, edge, bias
+        self.active_low, self.debounce, self.debounce_in = active_low, debounce, debounce_in
+        self._gpiod = gpiod
+        self._req: Any = None
+        self.offset: int | None = None
+        self.bounces = 0  # edges dropped by the software debounce
+        self._last_ns: int | None = None
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "GpioTrigger":
+        return cls(name, cfg.chip, cfg.line, cfg.edge, cfg.bias, cfg.active_low, cfg.debounce, cfg.debounce_in,
+                   ctx.clock)
+
+    def _settings(self, g: Any) -> Any:
+        L = g.line
+        return g.LineSettings(
+            direction=L.Direction.INPUT,
+            edge_detection=L.Edge.RISING if self.edge == "rising" else L.Edge.FALLING,
+            bias={"as-is": L.Bias.AS_IS, "disabled": L.Bias.DISABLED, "pull-up": L.Bias.PULL_UP,
+                  "pull-down": L.Bias.PULL_DOWN}[self.bias],
+            active_low=self.active_low,
+            debounce_period=timedelta(seconds=self.debounce if self.debounce_in == "kernel" else 0.0),
+            event_clock=L.Clock.MONOTONIC,
+        )
+
+    def _open(self) -> None:
+        g = _module(self._gpiod)
+        self._g = g
+        self._req, self.offset = request_line(g, self.chip, self.line, self._settings(g), self.name)
+
+    def _close(self) -> None:
+        if self._req is not None:
+            try:
+                self._req.release()
+            finally:
+                self._req = None
+
+    def _read(self, timeout: float) -> list[Any]:
+        try:
+            if not self._req.wait_edge_events(timedelta(seconds=timeout)):
+                return []
+            return list(self._req.read_edge_events())
+        except OSError as e:
+            raise DeviceError(f"reading edges of line {self.line!r} on {self.chip} failed: {e}", self.name) from None
+
+    def _arm(self) -> None:
+        while self._read(0.0):  # edges from before enable do not count
+            pass
+        self._last_ns = None
+        self.bounces = 0
+
+    def _poll(self) -> list[TriggerEvent]:
+        want = self._g.EdgeEvent.Type.RISING_EDGE if self.edge == "rising" else self._g.EdgeEvent.Type.FALLING_EDGE
+        out = []
+        for ev in self._read(0.0):
+            if ev.line_offset != self.offset or ev.event_type != want:
+                continue
+            ts = ev.timestamp_ns
+            if self.debounce_in == "software" and self._last_ns is not None and ts - self._last_ns < self.debounce * 1e9:
+                self.bounces += 1
+                continue
+            self._last_ns = ts
+            latency = max(0.0, (time.monotonic_ns() - ts) * 1e-9)
+            out.append(TriggerEvent(self.name, self.clock.now() - latency, latency,
+                                    f"{self.chip} line {self.line} {self.edge} edge (#{ev.line_seqno})"))
+        return out
+
+    def _wait(self, timeout: float) -> None:
+        try:
+            self._req.wait_edge_events(timedelta(seconds=min(timeout, 0.1)))
+        except OSError as e:
+            raise DeviceError(f"waiting for edges on {self.chip} failed: {e}", self.name) from None
+
+    def describe(self) -> str:
+        return (f"{self.chip} line {self.line} (offset {self.offset}), {self.edge} edge, bias {self.bias}"
+                f"{', active low' if self.active_low else ''}, {self.debounce_in} debounce {self.debounce * 1e3:g} ms")
+
+
+class GpioHolder(HolderOutput):
+    """A GPIO output line: ``pulse`` mode drives it active for ``pulse`` s (ended by ``service()`` or a
+    timer thread, whichever comes first); ``level`` mode drives it active and leaves it."""
+
+    backend = "gpio"
+
+    def __init__(self, name: str, chip: str, line: int | str, mode: str = "pulse", pulse: float = 0.1,
+                 active_low: bool = False, clock: Clock | None = None, gpiod: ModuleType | None = None) -> None:
+        super().__init__(name, clock)
+        self.chip, self.line, self.mode, self.pulse, self.active_low = chip, line, mode, pulse, active_low
+        self._gpiod = gpiod
+        self._req: Any = None
+        self.offset: int | None = None
+        self._lock = threading.Lock()
+        self._pulse_end: float | None = None
+        self._timer: threading.Timer | None = None
+        self.active = False
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "GpioHolder":
+        return cls(name, cfg.chip, cfg.line, cfg.mode, cfg.pulse, cfg.active_low, ctx.clock)
+
+    def _open(self) -> None:
+        g = _module(self._gpiod)
+        self._g = g
+        settings = g.LineSettings(direction=g.line.Direction.OUTPUT, output_value=g.line.Value.INACTIVE,
+                                  active_low=self.active_low)
+        self._req, self.offset = request_line(g, self.chip, self.line, settings, self.name)
+
+    def _set(self, active: bool) -> None:
+        try:
+            self._req.set_value(self.offset, self._g.line.Value.ACTIVE if active else self._g.line.Value.INACTIVE)
+        except OSError as e:
+            raise DeviceError(f"setting line {self.line!r} on {self.chip} failed: {e}", self.name) from None
+        self.active = active
+
+    def _release(self) -> None:
+        with self._lock:
+            self._set(True)
+            if self.mode == "pulse":
+                self._pulse_end = self.clock.now() + self.pulse
+                if not getattr(self.clock, "virtual", False):
+                    self._timer = threading.Timer(self.pulse, self._end_pulse)
+                    self._timer.daemon = True
+                    self._timer.start()
+
+    def _end_pulse(self) -> None:
+        with self._lock:
+            if self._pulse_end is not None and self._req is not None:
+                self._pulse_end = None
+                self._set(False)
+
+    def service(self) -> None:
+        if self._pulse_end is not None and self.clock.now() >= self._pulse_end:
+            self._end_pulse()
+
+    def _disable(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        self._end_pulse()
+
+    def _close(self) -> None:
+        if self._req is not None:
+            try:
+                self._req.release()
+            finally:
+                self._req = None
+
+    def describe(self) -> str:
+        what = f"{self.pulse * 1e3:.0f} ms pulse" if self.mode == "pulse" else "level"
+        return f"{self.chip} line {self.line} (offset {self.offset}), {what}{', active low' if self.active_low else ''}"

@@ -1,0 +1,182 @@
+"""Radio through the transmitter bridge (firmware_protocol): the ``radio-bridge`` actuator,
+the ``bridge`` trigger and the ``bridge`` holder. All three use one ``BridgeLink`` per port
+(``ctx.shared["bridge"]`` for the actuator's port), opened by the first device and closed by
+the last.
+
+The actuator sends a set-channels frame on each write; the link resends the newest frame
+whenever a heartbeat period passes without one, and sends heartbeats whose status replies
+report the bridge's failsafe (``status``, ``failsafe_active``; a failsafe while streaming is
+logged as a warning). At open it configures the bridge's failsafe timeout and failsafe pulses
+(``failsafe_us``; by default each joint's centre pulse and the holder servo's closed pulse).
+"""
+
+from __future__ import annotations
+
+import time
+
+import firmware_protocol as fp
+
+from ..clock import Clock
+from ..errors import UsageError
+from .base import HolderOutput, TriggerEvent, TriggerInput
+from .bridge_link import BridgeLink, BridgeStatus, shared_link
+from .errors import DeviceError
+from .jointmap import JointMap
+from .radio import RadioActuator
+
+DEFAULT_DEBOUNCE = 0.005  # s, the bridge's input debounce unless a trigger asks otherwise
+
+
+class RadioBridgeActuator(RadioActuator):
+    """Joint angles as PPM channels through the bridge."""
+
+    backend = "radio-bridge"
+
+    def __init__(self, name: str, jmap: JointMap, link: BridgeLink, failsafe_timeout: float = 0.25,
+                 neutral_us: dict[int, float] | None = None, clock: Clock | None = None) -> None:
+        super().__init__(name, jmap, fp.MAX_CHANNELS, neutral_us or {}, clock)
+        if link.heartbeat >= failsafe_timeout:
+            raise UsageError(f"actuator.heartbeat {link.heartbeat:g} s must be shorter than failsafe_timeout "
+                             f"{failsafe_timeout:g} s, or the bridge goes to failsafe while holding a command")
+        self.link = link
+        self.failsafe_timeout = failsafe_timeout
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "RadioBridgeActuator":
+        jm = JointMap.from_rig(cfg, ctx.rig.arm)
+        neutral = {i + 1: float(u) for i, u in enumerate(cfg.failsafe_us or [])}
+        holder = getattr(ctx.rig, "holder", None)
+        if holder is not None and holder.type == "servo-channel" and holder.channel is not None:
+            neutral.setdefault(holder.channel, float(holder.closed_us))
+        dev = cls(name, jm, shared_link(ctx, cfg.port, cfg.baud), cfg.failsafe_timeout, neutral, ctx.clock)
+        ctx.shared["actuator"] = dev
+        return dev
+
+    @property
+    def status(self) -> BridgeStatus | None:
+        """The bridge's newest status (None before the first)."""
+        return self.link.status
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        s = self.link.status
+        return None if s is None else s.failsafe
+
+    def _open(self) -> None:
+        self.link.acquire()
+        try:
+            n = self.link.version.channels
+            used = max(max(self.jmap.channels), max(self.neutral_us, default=1))
+            if used > n:
+                raise DeviceError(f"the rig uses channel {used}, the bridge has {n} channels", self.name)
+            self.max_channels = n
+            self.link.configure(self.failsafe_timeout, DEFAULT_DEBOUNCE, self.channel_values(used))
+        except DeviceError:
+            self.link.release()
+            raise
+
+    def _enable(self) -> None:
+        self.link.streaming = True
+
+    def _disable(self) -> None:
+        self.link.streaming = False
+        self.torque_on = False
+        try:
+            self._output(self.channel_values())
+        finally:
+            self.torque_on = True
+
+    def _close(self) -> None:
+        self.link.release()
+
+    def _output(self, us: list[int]) -> None:
+        self.link.set_channels(us)
+
+    def describe(self) -> str:
+        v = self.link.version
+        fw = f"firmware {v.fw_major}.{v.fw_minor}.{v.fw_patch}, {v.channels} channels" if v else "not open"
+        st = self.link.status
+        return f"radio bridge on {self.link.port} ({fw}); " + (st.describe() if st else "no status yet")
+
+
+class BridgeTrigger(TriggerInput):
+    """An input timestamped by the bridge MCU, mapped onto the host clock."""
+
+    backend = "bridge"
+
+    def __init__(self, name: str, link: BridgeLink, input: int = 0, edge: str = "rising",
+                 clock: Clock | None = None) -> None:
+        super().__init__(name, clock)
+        self.link, self.input = link, input
+        self.edge = fp.RISING if edge == "rising" else fp.FALLING
+        self.lost = 0  # edges the bridge counted that never arrived
+        self._count: int | None = None
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "BridgeTrigger":
+        return cls(name, shared_link(ctx, cfg.port, cfg.baud), cfg.input, cfg.edge, ctx.clock)
+
+    def _open(self) -> None:
+        self.link.acquire()
+        if self.input >= self.link.version.inputs:
+            self.link.release()
+            raise DeviceError(f"bridge input {self.input} does not exist (the bridge has "
+                              f"{self.link.version.inputs} inputs)", self.name)
+
+    def _close(self) -> None:
+        self.link.release()
+
+    def _arm(self) -> None:
+        self.link.flush_edges(self.input)
+        self._count = None
+
+    def _poll(self) -> list[TriggerEvent]:
+        out = []
+        for e in self.link.edges(self.input):
+            if self._count is not None:
+                self.lost += (e.count - self._count - 1) & 0xFFFF
+            self._count = e.count
+            if e.edge != self.edge:
+                continue
+            latency = time.monotonic() - e.t
+            kind = "rising" if e.edge == fp.RISING else "falling"
+            out.append(TriggerEvent(self.name, self.clock.now() - latency, latency,
+                                    f"bridge input {self.input} {kind} (#{e.count})"))
+        return out
+
+    def _wait(self, timeout: float) -> None:
+        self.link.wait_edge(self.input, min(timeout, 0.05))
+
+    def describe(self) -> str:
+        unc = self.link.offset_uncertainty
+        return (f"bridge input {self.input} on {self.link.port}, "
+                + ("rising" if self.edge == fp.RISING else "falling")
+                + ("" if unc is None else f", clock offset +-{unc * 1e3:.2f} ms"))
+
+
+class BridgeHolder(HolderOutput):
+    """The bridge drives the holder output: a pulse of ``pulse`` s, or a level held until disable."""
+
+    backend = "bridge"
+
+    def __init__(self, name: str, link: BridgeLink, mode: str = "pulse", pulse: float = 0.1,
+                 clock: Clock | None = None) -> None:
+        super().__init__(name, clock)
+        self.link, self.mode, self.pulse = link, mode, pulse
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "BridgeHolder":
+        return cls(name, shared_link(ctx, cfg.port, cfg.baud), cfg.mode, cfg.pulse, ctx.clock)
+
+    def _open(self) -> None:
+        self.link.acquire()
+
+    def _close(self) -> None:
+        self.link.release()
+
+    def _release(self) -> None:
+        self.link.holder(1, self.pulse if self.mode == "pulse" else 0.0)
+
+    def describe(self) -> str:
+        what = f"{self.pulse * 1e3:.0f} ms pulse" if self.mode == "pulse" else "level"
+        return f"bridge holder output on {self.link.port}, {what}"

@@ -1,0 +1,189 @@
+"""A trigger on a serial port (pyserial ``serial_for_url``, so ``loop://`` and ``spy://`` work).
+
+Modes:
+
+- ``byte``: a byte equal to ``pattern`` (one character, or ``0xNN``);
+- ``line``: a line (ended by LF, CR stripped) in which the regular expression ``pattern`` matches;
+- ``modem``: a modem-status input (``CTS``, ``DSR``, ``CD`` or ``RI``) going inactive -> active.
+  The line is sampled every ``poll_interval`` s by a thread; the edge is stamped halfway
+  between the last inactive and the first active sample (error at most half the interval).
+  Edges within ``debounce`` s of the last one are bounces and ignored.
+
+A reader thread (started at enable, stopped at disable) stamps bytes as they arrive; the
+latency reported is from that stamp to the poll that returns the edge.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections import deque
+
+import serial
+
+from ..clock import Clock
+from ..errors import UsageError
+from .base import TriggerEvent, TriggerInput
+from .bridge_link import serial_open_error
+from .errors import DeviceError, DeviceNotFound
+
+MODEM_ATTR = {"CTS": "cts", "DSR": "dsr", "CD": "cd", "RI": "ri"}
+
+
+def parse_byte(pattern: str) -> int:
+    """``"A"`` -> 0x41, ``"0x1b"`` -> 0x1B; UsageError otherwise."""
+    if len(pattern) == 1 and ord(pattern) < 256:
+        return ord(pattern)
+    if re.fullmatch(r"0[xX][0-9a-fA-F]{1,2}", pattern):
+        return int(pattern, 16)
+    raise UsageError(f"triggers: serial byte pattern {pattern!r} is neither one character nor 0xNN; e.g. 'S' or 0x53")
+
+
+class SerialTrigger(TriggerInput):
+    backend = "serial"
+
+    def __init__(self, name: str, port: str, baud: int = 115_200, mode: str = "byte", pattern: str | None = None,
+                 modem_line: str | None = None, debounce: float = 0.005, clock: Clock | None = None,
+                 poll_interval: float = 0.001, serial_factory=serial.serial_for_url) -> None:
+        super().__init__(name, clock)
+        self.port, self.baud, self.mode, self.debounce = port, baud, mode, debounce
+        self.pattern, self.modem_line, self.poll_interval = pattern, modem_line, poll_interval
+        self._serial_factory = serial_factory
+        if mode == "byte":
+            self._byte = parse_byte(pattern or "")
+        elif mode == "line":
+            try:
+                self._regex = re.compile(pattern or "")
+            except re.error as e:
+                raise UsageError(f"triggers: serial line pattern {pattern!r} is not a regular expression: {e}") from None
+        elif mode == "modem":
+            if modem_line not in MODEM_ATTR:
+                raise UsageError(f"triggers: modem_line {modem_line!r} must be one of {sorted(MODEM_ATTR)}")
+        else:
+            raise UsageError(f"triggers: serial mode {mode!r} must be byte, line or modem")
+        self._ser = None
+        self._pending: deque[tuple[float, str]] = deque()
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._error: DeviceError | None = None
+        self.bounces = 0
+
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "SerialTrigger":
+        return cls(name, cfg.port, cfg.baud, cfg.mode, cfg.pattern, cfg.modem_line, cfg.debounce, ctx.clock)
+
+    def _open(self) -> None:
+        try:
+            self._ser = self._serial_factory(self.port, baudrate=self.baud, timeout=0.02)
+        except (serial.SerialException, ValueError) as e:
+            raise serial_open_error(e, self.port, "serial trigger port") from None
+
+    def _close(self) -> None:
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            finally:
+                self._ser = None
+
+    def _arm(self) -> None:
+        self._ser.reset_input_buffer()
+        with self._cond:
+            self._pending.clear()
+        self._error = None
+        self._stop.clear()
+        target = self._modem_loop if self.mode == "modem" else self._read_loop
+        self._thread = threading.Thread(target=target, name=f"serial-trigger {self.port}", daemon=True)
+        self._thread.start()
+
+    def _disable(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(1.0)
+            self._thread = None
+
+    def _push(self, t: float, detail: str) -> None:
+        with self._cond:
+            self._pending.append((t, detail))
+            self._cond.notify_all()
+
+    def _fail(self, e: Exception) -> None:
+        with self._cond:
+            self._error = DeviceNotFound(f"serial trigger port failed: {e}", self.port)
+            self._cond.notify_all()
+
+    def _read_loop(self) -> None:
+        buf = bytearray()
+        last = None
+        while not self._stop.is_set():
+            try:
+                data = self._ser.read(max(1, self._ser.in_waiting))
+            except (serial.SerialException, OSError, TypeError, AttributeError) as e:
+                if not self._stop.is_set():
+                    self._fail(e)
+                return
+            if not data:
+                continue
+            t = time.monotonic()
+            if self.mode == "byte":
+                for b in data:
+                    if b == self._byte:
+                        if last is not None and t - last < self.debounce:
+                            self.bounces += 1
+                            continue
+                        last = t
+                        self._push(t, f"byte 0x{b:02X}")
+                continue
+            buf += data
+            while b"\n" in buf:
+                line, _, rest = bytes(buf).partition(b"\n")
+                buf = bytearray(rest)
+                text = line.rstrip(b"\r").decode("utf-8", errors="replace")
+                if self._regex.search(text):
+                    self._push(t, f"line {text[:40]!r}")
+            if len(buf) > 4096:  # no newline for this long: not a line protocol, drop it
+                buf.clear()
+
+    def _modem_loop(self) -> None:
+        attr = MODEM_ATTR[self.modem_line]
+        try:
+            prev = bool(getattr(self._ser, attr))
+        except (serial.SerialException, OSError) as e:
+            self._fail(e)
+            return
+        t_prev = time.monotonic()
+        last = None
+        while not self._stop.wait(self.poll_interval):
+            try:
+                state = bool(getattr(self._ser, attr))
+            except (serial.SerialException, OSError) as e:
+                self._fail(e)
+                return
+            now = time.monotonic()
+            if state and not prev:
+                t = (t_prev + now) / 2
+                if last is not None and t - last < self.debounce:
+                    self.bounces += 1
+                else:
+                    last = t
+                    self._push(t, f"{self.modem_line} active")
+            prev, t_prev = state, now
+
+    def _poll(self) -> list[TriggerEvent]:
+        with self._cond:
+            if self._error is not None:
+                raise self._error
+            items = list(self._pending)
+            self._pending.clear()
+        now_mono, now = time.monotonic(), self.clock.now()
+        return [TriggerEvent(self.name, now - (now_mono - t), now_mono - t, d) for t, d in items]
+
+    def _wait(self, timeout: float) -> None:
+        with self._cond:
+            self._cond.wait_for(lambda: bool(self._pending) or self._error is not None, min(timeout, 0.1))
+
+    def describe(self) -> str:
+        what = {"byte": f"byte {self.pattern!r}", "line": f"line matching {self.pattern!r}",
+                "modem": f"{self.modem_line} going active"}[self.mode]
+        return f"serial {self.port} at {self.baud} baud, {what}"
