@@ -311,15 +311,15 @@ class BridgeLink:
         elif isinstance(msg, fp.Status):
             self._offset_sample(msg.token, msg.time_us, now)
             old = self.status
-            self.status = BridgeStatus(now, msg.failsafe, bool(msg.flags & fp.FLAG_HOLDER),
-                                       bool(msg.flags & fp.FLAG_CONFIGURED), bool(msg.flags & fp.FLAG_CHANNELS_SEEN),
-                                       msg.last_seq, msg.frame_errors, msg.inputs)
             if old is not None and old.failsafe != msg.failsafe:
                 if msg.failsafe:
                     (log.warning if self.streaming else log.info)(
                         "%s: bridge FAILSAFE active: no channel frame within its timeout", self.port)
                 else:
                     log.info("%s: bridge failsafe ended (seq %d)", self.port, msg.last_seq)
+            self.status = BridgeStatus(now, msg.failsafe, bool(msg.flags & fp.FLAG_HOLDER),
+                                       bool(msg.flags & fp.FLAG_CONFIGURED), bool(msg.flags & fp.FLAG_CHANNELS_SEEN),
+                                       msg.last_seq, msg.frame_errors, msg.inputs)
         elif isinstance(msg, fp.TriggerEvent):
             self._edges[msg.input].append(BridgeEdge(msg.input, msg.edge, self.to_host(msg.time_us), now, msg.count))
         elif isinstance(msg, fp.Nack):

@@ -213,8 +213,12 @@ class BridgeEmulator:
             now = time.monotonic()
             with self._lock:
                 if data and not self.silent:
-                    errors = self._decoder.error_count
-                    for msg in self._decoder.feed(data):
-                        self._handle(msg, now)
-                    self.frame_errors += self._decoder.error_count - errors
+                    parts = data.split(b"\x00")
+                    for i, part in enumerate(parts):  # frame by frame, so the error count is current
+                        chunk = part if i == len(parts) - 1 else part + b"\x00"
+                        errors = self._decoder.error_count
+                        msgs = self._decoder.feed(chunk)
+                        self.frame_errors += self._decoder.error_count - errors
+                        for msg in msgs:
+                            self._handle(msg, now)
                 self._tick(now)
