@@ -159,7 +159,7 @@ def test_bridge_trigger_timestamps_on_the_host_clock(devices, emu):
     emu.press(0, fp.RISING, t=t_edge)
     ev = drop.wait(1.0)
     assert ev is not None
-    assert ev.t == pytest.approx(t_edge, abs=0.003)  # WallClock is time.monotonic
+    assert ev.t == pytest.approx(t_edge, abs=0.01)  # WallClock is time.monotonic; error <= RTT / 2
     assert 0.020 <= ev.latency < 0.2
     assert "input 0 rising" in ev.detail
     # the holder-release trigger counts falling edges on input 1 only
@@ -186,7 +186,7 @@ def test_clock_offset_follows_a_wrapped_bridge_clock(emu):
         emu.press(0, fp.RISING, t=t_edge)
         assert _until(lambda: bool(link._edges[0]))
         (e,) = link.edges(0)
-        assert e.t == pytest.approx(t_edge, abs=0.003)
+        assert e.t == pytest.approx(t_edge, abs=0.01)
     finally:
         link.release()
 

@@ -85,7 +85,9 @@ def test_triggers_watch_prints_every_edge(tmp_path, emu, capsys):
     rig = _rig(tmp_path, emu.path)
 
     def press():
-        time.sleep(0.15)
+        end = time.monotonic() + 10
+        while len(emu.messages(fp.Heartbeat)) < 2 and time.monotonic() < end:  # the watch is running
+            time.sleep(0.01)
         emu.press(0, fp.RISING)
         time.sleep(0.05)
         emu.press(0, fp.RISING)
@@ -93,7 +95,7 @@ def test_triggers_watch_prints_every_edge(tmp_path, emu, capsys):
         emu.press(1, fp.FALLING)
 
     threading.Thread(target=press, daemon=True).start()
-    rc = cli.main(["triggers", "--rig", rig, "watch", "--timeout", "0.5"])
+    rc = cli.main(["triggers", "--rig", rig, "watch", "--timeout", "1.0"])
     out = capsys.readouterr().out
     assert rc == 0, out
     lines = [ln for ln in out.splitlines() if "latency" in ln]
@@ -106,8 +108,14 @@ def test_triggers_watch_prints_every_edge(tmp_path, emu, capsys):
 def test_triggers_watch_ctrl_c_ends_cleanly(tmp_path, emu, capsys):
     rig = _rig(tmp_path, emu.path)
     main_thread = threading.main_thread().ident
-    timer = threading.Timer(0.2, lambda: signal.pthread_kill(main_thread, signal.SIGINT))
-    timer.start()
+
+    def interrupt():
+        end = time.monotonic() + 10
+        while len(emu.messages(fp.Heartbeat)) < 2 and time.monotonic() < end:  # the watch is running
+            time.sleep(0.01)
+        signal.pthread_kill(main_thread, signal.SIGINT)
+
+    threading.Thread(target=interrupt, daemon=True).start()
     rc = cli.main(["triggers", "--rig", rig, "watch"])
     out = capsys.readouterr().out
     assert rc == 0 and "stopped" in out

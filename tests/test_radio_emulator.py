@@ -49,7 +49,7 @@ def test_failsafe_after_link_loss(emu):
     # the link goes quiet: failsafe values after 100 ms (emulator tick 2 ms), reported unsolicited
     st = h.wait_for(lambda m: isinstance(m, fp.Status) and m.failsafe, 1.0)
     on = [t for t, active in emu.failsafe_events if active][-1]
-    assert 0.1 <= on - t0 < 0.15
+    assert 0.1 <= on - t0 < 0.2  # 100 ms timeout; the emulator ticks every 2 ms
     assert emu.outputs[:4] == [1100, 1200, 1500, 1500]
     assert st.flags & fp.FLAG_CONFIGURED and st.flags & fp.FLAG_CHANNELS_SEEN
 

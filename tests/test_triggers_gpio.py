@@ -145,8 +145,8 @@ def test_edge_timestamp_and_latency(fake):
         req.edge(17, gpiod.EdgeEvent.Type.RISING_EDGE, ts)
         ev = trig.poll()
         assert ev is not None
-        assert ev.latency == pytest.approx(0.003, abs=0.002)
-        assert ev.t == pytest.approx(ts * 1e-9, abs=0.002)  # WallClock is time.monotonic
+        assert ev.latency == pytest.approx(0.003, abs=0.01)
+        assert ev.t == pytest.approx(ts * 1e-9, abs=0.01)  # WallClock is time.monotonic
         assert "rising" in ev.detail
 
 

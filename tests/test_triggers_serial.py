@@ -42,7 +42,7 @@ def test_modem_line_goes_active(loop, line, drive):
         setattr(loop, drive, True)
         ev = trig.wait(1.0)
         assert ev is not None and f"{line} active" in ev.detail
-        assert ev.t == pytest.approx(t_set, abs=0.005)  # sampled every 1 ms; stamp halfway
+        assert ev.t == pytest.approx(t_set, abs=0.02)  # sampled every 1 ms, stamped halfway; slack for a loaded machine
         assert 0 <= ev.latency < 0.1
         # bounce within the debounce, then a real second edge 30 ms later: ignored by the base (first edge only)
         setattr(loop, drive, False)

@@ -14,6 +14,10 @@
 #include "fp_ppm.h"
 #include "fp_proto.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define FP_FW_MAJOR 1
 #define FP_FW_MINOR 0
 #define FP_FW_PATCH 0
@@ -48,5 +52,9 @@ void fp_bridge_rx(fp_bridge *b, uint8_t byte);
 void fp_bridge_poll(fp_bridge *b);
 /* The status flags now (FP_FLAG_*). */
 uint8_t fp_bridge_flags(const fp_bridge *b);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

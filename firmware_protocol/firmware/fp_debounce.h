@@ -10,6 +10,10 @@
 
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef struct {
     uint8_t level;   /* last reported level */
     uint8_t locked;
@@ -22,5 +26,9 @@ void fp_debounce_init(fp_debounce *d, uint8_t level);
  * FP_EDGE_NONE, FP_EDGE_RISING or FP_EDGE_FALLING; on an edge *t_us is its time. */
 uint8_t fp_debounce_update(fp_debounce *d, uint8_t level, uint32_t changed_us, uint32_t now_us,
                            uint32_t debounce_us, uint32_t *t_us);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -13,6 +13,10 @@
 
 #include "fp_proto.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define FP_PPM_MAX_EDGES (2 * FP_MAX_CHANNELS + 2)
 
 typedef struct {
@@ -51,5 +55,9 @@ void fp_ppm_set(fp_ppm_sched *s, const uint16_t *us);
 /* At a compare match: *level is the output level to drive now; returns the delay (us) until
  * the next call. The first call starts a frame. */
 uint32_t fp_ppm_next(fp_ppm_sched *s, uint8_t *level);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -6,6 +6,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define FP_PROTOCOL_VERSION 1
 #define FP_MAX_CHANNELS 16
 #define FP_MAX_MESSAGE 48 /* TYPE + body */
@@ -112,5 +116,9 @@ int fp_rx_byte(fp_rx *rx, uint8_t b, fp_msg *m);
 
 /* The reason name of a result ("cobs", "crc", ...), as in the Python FrameError. */
 const char *fp_result_name(int result);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -1,10 +1,14 @@
 /* The hardware the bridge core needs. An Arduino-style board implements these (see
- * arduino/bridge.ino); the host tests implement them with a fake clock and buffers. */
+ * arduino/bridge/bridge.ino); the host tests implement them with a fake clock and buffers. */
 #ifndef FP_HAL_H
 #define FP_HAL_H
 
 #include <stddef.h>
 #include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 /* Free-running microsecond clock (wraps at 2^32). */
 uint32_t hal_micros(void);
@@ -22,5 +26,9 @@ uint8_t hal_input_read(uint8_t input, uint32_t *changed_us);
 /* Mask / unmask the PPM timer interrupt around updates of the scheduler's channel values. */
 void hal_lock(void);
 void hal_unlock(void);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -1,10 +1,9 @@
 """`jamicbot triggers --rig RIG watch [--timeout S]`: print the drop-start and holder-release edges.
 
 Each edge is printed with its time on the host clock and its latency (edge -> seen). A
-trigger reports only its first edge after enable, so after each edge the watcher re-arms it
-(disable + enable): every later edge is printed too, but an edge that comes during the
-re-arm itself (microseconds) can be missed, and for gpio and bridge triggers edges queued
-before the re-arm are dropped. Ctrl-C (or --timeout) ends the watch with exit 0.
+trigger's ``poll`` reports only its first edge after enable, so the watcher reads the
+backend's raw edges instead (the ``_poll`` hook: every edge after the backend's own
+debouncing, none lost or re-armed away). Ctrl-C (or --timeout) ends the watch with exit 0.
 """
 
 from __future__ import annotations
@@ -60,13 +59,10 @@ def run(args: argparse.Namespace) -> int:
         while args.timeout is None or time.monotonic() - t0 < args.timeout:
             seen = False
             for t in trigs:
-                ev = t.poll()
-                if ev is not None:
+                for ev in t._poll():  # every edge, not only the first (see the module docstring)
                     seen = True
                     counts[t.name] += 1
                     print(f"{time.monotonic() - t0:9.3f} s  {t.name:<15} {_fmt(ev)}", flush=True)
-                    t.disable()
-                    t.enable()
             if not seen:
                 time.sleep(0.001)
     except KeyboardInterrupt:

@@ -34,6 +34,7 @@ from .errors import DeviceError, DeviceNotFound, DeviceTimeout, ProtocolError
 log = logging.getLogger("jamicbot.devices.bridge")
 
 OFFSET_WINDOW = 32
+EDGE_QUEUE = 256  # edges kept per input until a trigger takes them
 HANDSHAKE_TRIES = 3
 
 
@@ -88,8 +89,9 @@ class BridgeLink:
         self._sent_at: dict[int, float] = {}
         self._offsets: collections.deque[tuple[float, float]] = collections.deque(maxlen=OFFSET_WINDOW)
         self._mcu_last: int | None = None  # unwrapped bridge us of the newest time seen
-        self._replies: list[fp.Message] = []
-        self._edges: dict[int, collections.deque[BridgeEdge]] = collections.defaultdict(collections.deque)
+        self._replies: collections.deque[fp.Message] = collections.deque(maxlen=64)
+        self._edges: dict[int, collections.deque[BridgeEdge]] = collections.defaultdict(
+            lambda: collections.deque(maxlen=EDGE_QUEUE))
         self.version: fp.Version | None = None
         self.status: BridgeStatus | None = None
         self.nacks: list[fp.Nack] = []
@@ -213,7 +215,7 @@ class BridgeLink:
         end = time.monotonic() + timeout
         with self._cond:
             while True:
-                for r in self._replies:
+                for r in list(self._replies):
                     if isinstance(r, fp.Nack) and r.of == msg.TYPE:
                         raise ProtocolError(f"bridge refused {msg.NAME}: {r.reason_text}", self.port)
                     if match(r):

@@ -1,0 +1,63 @@
+// jamicbot transmitter bridge for an ATmega328P board (Arduino Nano/Uno, 16 MHz).
+// Implements hal.h: PPM on pin 9 from Timer1 compare matches, the host link on Serial,
+// trigger inputs on pins 2 and 3 (INT0/INT1, timestamped in the interrupt, active low with
+// pull-ups), the holder output on pin 7 (active high).
+// Build: copy (or symlink) ../../*.c and ../../*.h except fp_format.* into this folder's src/.
+#include <Arduino.h>
+
+#include "src/fp_bridge.h"
+#include "src/hal.h"
+
+static const uint8_t PPM_PIN = 9, HOLDER_PIN = 7;
+static const uint8_t INPUT_PINS[2] = {2, 3};
+static volatile uint32_t input_changed[2];
+static fp_bridge bridge;
+
+extern "C" {
+uint32_t hal_micros(void) { return micros(); }
+void hal_serial_write(const uint8_t *data, size_t n) { Serial.write(data, n); }
+void hal_holder_write(uint8_t level) { digitalWrite(HOLDER_PIN, level ? HIGH : LOW); }
+uint8_t hal_input_read(uint8_t i, uint32_t *changed_us)
+{
+    noInterrupts();
+    *changed_us = input_changed[i];
+    interrupts();
+    return digitalRead(INPUT_PINS[i]) == LOW;  // active low
+}
+void hal_lock(void) { TIMSK1 &= ~_BV(OCIE1A); }
+void hal_unlock(void) { TIMSK1 |= _BV(OCIE1A); }
+}
+
+static void on_input0() { input_changed[0] = micros(); }
+static void on_input1() { input_changed[1] = micros(); }
+
+// Timer1 at 2 MHz (prescaler 8): 2 ticks per microsecond.
+ISR(TIMER1_COMPA_vect)
+{
+    uint8_t level;
+    uint32_t delay_us = fp_ppm_next(&bridge.ppm, &level);
+    digitalWrite(PPM_PIN, level ? HIGH : LOW);
+    OCR1A += (uint16_t)(delay_us * 2);  // every delay is below 32.7 ms
+}
+
+void setup()
+{
+    fp_ppm_cfg ppm = {8, 22500, 300, 4000, 0};
+    pinMode(PPM_PIN, OUTPUT);
+    pinMode(HOLDER_PIN, OUTPUT);
+    for (uint8_t i = 0; i < 2; i++) pinMode(INPUT_PINS[i], INPUT_PULLUP);
+    attachInterrupt(digitalPinToInterrupt(INPUT_PINS[0]), on_input0, CHANGE);
+    attachInterrupt(digitalPinToInterrupt(INPUT_PINS[1]), on_input1, CHANGE);
+    Serial.begin(115200);
+    fp_bridge_init(&bridge, &ppm, 2);
+    TCCR1A = 0;
+    TCCR1B = _BV(CS11);  // prescaler 8, normal mode
+    OCR1A = TCNT1 + 100;
+    TIMSK1 = _BV(OCIE1A);
+}
+
+void loop()
+{
+    while (Serial.available() > 0) fp_bridge_rx(&bridge, (uint8_t)Serial.read());
+    fp_bridge_poll(&bridge);
+}
