@@ -132,8 +132,6 @@ def test_nonstereo_split() -> None:
 def test_cli_coverage(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
     from jamicbot import cli
 
-    if "coverage" not in cli.COMMANDS:
-        monkeypatch.setattr(cli, "COMMANDS", [*cli.COMMANDS, "coverage"])
     png = tmp_path / "map.png"
     code = cli.main(["coverage", "--rig", str(ROOT / "config/mock.yaml"), "--samples", "400", "--out", str(png),
                      "--noise", "0.5", "--box", "0.02,0.02,0.02"])

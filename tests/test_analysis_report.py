@@ -191,8 +191,6 @@ def test_cli_report_and_bad_inputs(run_log, tmp_path: Path, capsys) -> None:
 def test_cli_exit_code_2(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
     from jamicbot import cli
 
-    if "report" not in cli.COMMANDS:
-        monkeypatch.setattr(cli, "COMMANDS", [*cli.COMMANDS, "report"])
     assert cli.main(["report", str(tmp_path / "nope.mcap")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "file not found" in err

@@ -11,12 +11,6 @@ import jamicbot.cli as cli
 from jamicbot.devices.emulators import DynamixelBusEmulator, FeetechBusEmulator
 
 
-@pytest.fixture(autouse=True)
-def servos_registered(monkeypatch):
-    if "servos" not in cli.COMMANDS:
-        monkeypatch.setattr(cli, "COMMANDS", [*cli.COMMANDS, "servos"])
-
-
 @pytest.fixture
 def emu():
     with DynamixelBusEmulator([1, 2, 3]) as e:

@@ -1,4 +1,5 @@
-"""Byte-level emulators of servo buses on a pseudo-terminal, for tests and for people.
+"""Byte-level device emulators on pseudo-terminals (servo buses, the transmitter bridge),
+for tests, the bench and for people.
 
     from jamicbot.devices.emulators import DynamixelBusEmulator, FeetechBusEmulator
     with DynamixelBusEmulator(ids=[1, 2, 3]) as emu:
@@ -6,7 +7,8 @@
         emu.inject(2, "silent", count=1)   # faults: silent, corrupt, late, wrong_model
         emu.packets(0x83)                  # the sync writes received
 
-``tools/servo_emulator.py`` runs one from the command line.
+``tools/servo_emulator.py`` and ``tools/bridge_emulator.py`` run them from the command line;
+the bridge emulator is ``jamicbot.devices.emulators.bridge.BridgeEmulator``.
 """
 
 from .dynamixel import DynamixelBusEmulator, crc16, x_series
