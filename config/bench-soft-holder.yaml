@@ -1,16 +1,13 @@
-# The paper's aluminium-holder case: the holder's stored elastic energy pushes the robot at
-# release, so the base drifts upward and pitches nose-down (about its y axis). The front face,
-# the only one both cameras see, turns away from both before the arm gets to the target,
-# while the side faces keep facing their own cameras: the stereo method loses the base,
-# the non-stereo and joint methods keep it. The target sits higher so the arm reaches it only
-# once the base has drifted up. Check with tools/sim/scenario_coverage.py soft-holder.
+# The paper's aluminium-holder case: the soft holder gives the robot a push as it lets go, so the
+# base drifts upward and turns (yaw to the right, roll to the left). The front face, the only
+# one both cameras see, turns out of the left camera's view before the arm reaches the target,
+# while the left face stays in the left camera's view and the bottom face in the right one's:
+# the stereo method loses the base, the non-stereo and joint methods keep it.
 extends: bench.yaml
 name: bench-soft-holder
 
-target:
-  position: [0.15, 0.0, 0.20]
-
 twin:
+  holder: {xyz: [0.0, 0.0, 0.0], rotation: {rpy: [0.17, 0.0, -0.26]}}
   release:
-    linear_momentum: [0.0, 0.0, 0.03]        # N s: about 4 cm/s upward
-    angular_momentum: [0.0, 0.0024, 0.0]     # N m s about the base's com: nose-down pitch
+    linear_momentum: [0.0, 0.0, 0.01]           # N s: about 1.3 cm/s upward
+    angular_momentum: [0.0005, 0.0, -0.0010]    # N m s about the base's com

@@ -163,7 +163,7 @@ def test_from_rig_reads_the_rig_sections_by_attribute():
         return SimpleNamespace(
             name=name,
             axis=axis,
-            origin=SimpleNamespace(xyz=xyz, rpy=[0.0, 0.0, 0.0]),
+            origin=SimpleNamespace(xyz=xyz, rotation=SimpleNamespace(as_matrix=lambda: np.eye(3))),
             limits=(lower, upper),
             rate_limit=3.0,
             link=SimpleNamespace(mass=mass, com=[length / 2, 0, 0],
@@ -186,6 +186,20 @@ def test_from_rig_reads_the_rig_sections_by_attribute():
     np.testing.assert_allclose(arm.generalized_jacobian(q), ARM.generalized_jacobian(q), atol=1e-15)
     assert arm.names == ("yaw", "shoulder", "elbow")
     np.testing.assert_array_equal(arm.stow, [0.0, -1.2, 2.3])
+
+
+def test_from_rig_on_the_example_rig_file():
+    """The example robot (config/parts/robot.yaml): tip at the stow pose, hand computed."""
+    from jamicbot.rig import load_rig
+
+    from .conftest import CONFIG
+
+    rig = load_rig(CONFIG / "mock.yaml")
+    arm = ArmModel.from_rig(rig.arm, rig.base)
+    q2, q3 = -0.5, 2.3
+    x = 0.09 * np.sin(q2) + 0.10 * np.sin(q2 + q3)
+    z = 0.05 + 0.02 + 0.09 * np.cos(q2) + 0.10 * np.cos(q2 + q3)
+    np.testing.assert_allclose(arm.tip_position(rig.arm.stow), [x, 0.0, z], atol=1e-12)
 
 
 @pytest.mark.parametrize(

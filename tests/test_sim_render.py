@@ -72,19 +72,28 @@ def test_view_angle_limit_and_fade():
     rig = bench_rig()
     r = Renderer(rig, Twin(rig, VirtualClock()).cameras)
     cfg = rig.twin.render
-    # pitch the base so the front face turns down: 0.88 cos(pitch) = cos(view angle)
+    # pitch the base so the front face turns down; pitch angles that give a view angle of the
+    # front face (from the left camera, the base at the origin) of 70 and 80 deg
+    d = r.cameras["left"].center / np.linalg.norm(r.cameras["left"].center)
+    pitches = np.radians(np.linspace(0.0, 89.0, 8901))
+    view = np.degrees(np.arccos(d[0] * np.cos(pitches) - d[2] * np.sin(pitches)))
+    p70, p80 = (float(pitches[np.argmin(np.abs(view - a))]) for a in (70.0, 80.0))
+
     def front(pitch):
         v = r.view("left", _scene(rpy_matrix((0.0, pitch, 0.0)), (0, 0, 0)))
         return v.visible[:3], v.fade[:3], v.angle[:3]
     vis, fade, ang = front(0.0)
     assert vis.all() and np.allclose(fade, 1.0)
-    vis, fade, ang = front(np.radians(65.0))
+    vis, fade, ang = front(p70)
     assert vis.all() and np.all((fade > 0) & (fade < 1))  # turning away: dimmer
     assert np.allclose(fade, (cfg.max_view_angle - ang) / cfg.fade_angle)
-    vis, fade, _ = front(np.radians(80.0))
+    vis, fade, _ = front(p80)
     assert not vis.any() and np.all(fade == 0)
-    img = r.render("left", _scene(rpy_matrix((0.0, np.radians(80.0), 0.0)), (0, 0, 0)))
-    assert img.max() < rig.twin.render.mark_level  # the front marks are not drawn
+    R = rpy_matrix((0.0, p80, 0.0))
+    img = r.render("left", _scene(R, (0, 0, 0)))
+    front_px = r.cameras["left"].project(np.array([R @ m.position for m in rig.base.marks[:3]]))
+    for u, v in np.round(front_px).astype(int):  # the front marks are not drawn
+        assert img[v - 4:v + 5, u - 4:u + 5].max() < (cfg.background + cfg.mark_level) / 2
 
 
 def test_arm_and_box_occlude_marks():

@@ -1,6 +1,9 @@
 # The robot of the paper's experiment, as a rig-file fragment that the example rigs extend:
 # a base of 10 cm with marks on three faces and a 3-DOF arm of about 21 cm on its top face.
-# Rack frame: z up, the holder at the origin, the cameras on the +x side (left at +y).
+# Marks: three on the front face (both cameras), three on the left face (left camera), three
+# on the bottom face (right camera).
+# Rack frame: z up, the holder at the origin, the cameras on the +x side: the left one at +y
+# and level, the right one at -y and below (it sees the front and bottom faces).
 # Base frame at the base's centre, axes along its faces.
 rate_hz: 60
 window: {duration: 10.0, stow_margin: 1.0, after_stow: hold}
@@ -19,10 +22,12 @@ base:
     - {name: L1, position: [-0.03, 0.05, -0.03], normal: [0, 1, 0], cameras: left}
     - {name: L2, position: [ 0.03, 0.05, -0.03], normal: [0, 1, 0], cameras: left}
     - {name: L3, position: [ 0.00, 0.05,  0.03], normal: [0, 1, 0], cameras: left}
-    # right face (-y): meant for the right camera
-    - {name: R1, position: [ 0.03, -0.05, -0.03], normal: [0, -1, 0], cameras: right}
-    - {name: R2, position: [-0.03, -0.05, -0.03], normal: [0, -1, 0], cameras: right}
-    - {name: R3, position: [ 0.00, -0.05,  0.03], normal: [0, -1, 0], cameras: right}
+    # bottom face (-z): meant for the right camera, which looks up at it from below; a face
+    # that is not parallel to the left one (marks on two parallel faces make the paper's
+    # 12-unknown non-stereo system singular)
+    - {name: R1, position: [ 0.03, -0.03, -0.05], normal: [0, 0, -1], cameras: right}
+    - {name: R2, position: [-0.03, -0.03, -0.05], normal: [0, 0, -1], cameras: right}
+    - {name: R3, position: [ 0.00,  0.03, -0.05], normal: [0, 0, -1], cameras: right}
 
 arm:
   joints:

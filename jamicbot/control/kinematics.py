@@ -55,8 +55,8 @@ class JointSpec:
     """One revolute joint and the link it moves.
 
     axis: unit vector in the joint frame; xyz (m), rpy (rad, R = Rz(y) Ry(p) Rx(r)): the
-    joint frame at q = 0 relative to its parent; limits (lower, upper) rad; rate_limit rad/s;
-    link: mass properties in the joint frame.
+    joint frame at q = 0 relative to its parent (``rotation``, a 3x3 matrix, replaces rpy when
+    given); limits (lower, upper) rad; rate_limit rad/s; link: mass properties in the joint frame.
     """
 
     name: str
@@ -66,6 +66,7 @@ class JointSpec:
     limits: tuple[float, float] = (-np.pi, np.pi)
     rate_limit: float = 3.0
     link: MassProperties = field(default_factory=lambda: MassProperties(0.0))
+    rotation: Sequence[Sequence[float]] | None = None
 
 
 @dataclass(slots=True)
@@ -127,7 +128,10 @@ class ArmModel:
                 raise ValueError(f"{where}.axis: must be a unit vector, |axis| = {norm:.6g}")
             axes[i] = axis / norm
             xyz[i] = _vec(j.xyz, 3, f"{where}.origin.xyz")
-            rot0[i] = rpy_to_matrix(_vec(j.rpy, 3, f"{where}.origin.rpy"))
+            if j.rotation is not None:
+                rot0[i] = np.asarray(j.rotation, dtype=float).reshape(3, 3)
+            else:
+                rot0[i] = rpy_to_matrix(_vec(j.rpy, 3, f"{where}.origin.rpy"))
             lo, hi = (float(v) for v in j.limits)
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
                 raise ValueError(f"{where}.limits: need finite lower < upper, got ({lo}, {hi})")
@@ -197,7 +201,7 @@ class ArmModel:
                 name=str(j.name),
                 axis=tuple(j.axis),
                 xyz=tuple(j.origin.xyz),
-                rpy=tuple(j.origin.rpy),
+                rotation=j.origin.rotation.as_matrix(),
                 limits=(float(j.limits[0]), float(j.limits[1])),
                 rate_limit=float(j.rate_limit),
                 link=MassProperties(float(j.link.mass), tuple(j.link.com), tuple(j.link.inertia)),

@@ -222,7 +222,7 @@ class DropLoop:
                 raise DeviceError(f"{role} cannot start: {e}") from e
 
     def _initialise(self) -> Pose:
-        """Find the marks on the held robot and start the windows; returns the first pose."""
+        """Find the marks on the held robot, start the windows; returns the first (joint) pose."""
         h = self.rig.twin.holder
         R0, t0 = h.rotation.as_matrix(), np.array(h.xyz, float)
         end = self.clock.now() + INIT_TIMEOUT
@@ -235,14 +235,18 @@ class DropLoop:
             canvas = self.layout.compose(images)
             self.perception.tracker.reset()
             started, missing = self.perception.start_windows(canvas.image, images, R0, t0)
-            m = self.perception.measure(canvas.image, images, (R0, t0), Pose(R0, t0, 0.0, np.eye(6), "held", [], np.zeros((0, 2))))
-            pose = m.poses.get(self.perception.method)
+            held = Pose(R0, t0, 0.0, np.eye(6), "held", [], np.zeros((0, 2)))
+            m = self.perception.measure(canvas.image, images, (R0, t0), held)
+            self.perception.record_poses(m, held)
+            # the joint method (always run) finds the held robot even where the configured
+            # method cannot; the configured method then runs from the first drop frame on
+            pose = m.poses.get("joint")
             if pose is not None:
                 self._event("init", f"{len(started)} windows on the held robot"
                                     f"{'; not found: ' + ', '.join(missing) if missing else ''}; "
                                     f"first {pose.method} pose rms {pose.rms_px:.2f} px")
                 return pose
-            last_err = m.pose_errors.get(self.perception.method, "no pose")
+            last_err = m.pose_errors.get("joint", "no pose")
         raise DeviceError(f"could not find the base marks on the held robot within {INIT_TIMEOUT:g} s "
                           f"({last_err}); check the cameras, the lighting and rig.twin.holder (the held pose)")
 
@@ -327,17 +331,18 @@ class DropLoop:
             self._set_torque_off()
         w_write = time.perf_counter()
         self._flush_transitions()
+        self.perception.record_poses(m, self._prior)  # for the record: after the command is out
+        w_record = time.perf_counter()
 
         latency = w_write - w_avail
         miss = latency > self.deadline
         stages = {"wait": w_avail - w0, "canvas": w_canvas - w_avail, "measure": w_measure - w_canvas,
-                  "control": w_control - w_measure, "write": w_write - w_control}
+                  "control": w_control - w_measure, "write": w_write - w_control, "record": w_record - w_write}
         truth = self.opt.truth() if self.opt.truth is not None else None
         tip_err = float(np.linalg.norm(tip - m.target)) if tip is not None and m.target is not None else None
         self.record.frame(t - self.record.t0, m, latency, miss, skew, tip_err, truth, self.seq.state)
         self.tel.frame(t - self.record.t0, canvas.image, m, q, q_meas, self.rig.joint_names,
-                       dict(stages), latency, miss, skew, truth, self.record.frames)
-        stages["telemetry"] = time.perf_counter() - w_write
+                       stages, latency, miss, skew, truth, self.record.frames)
         self.record.stage_times(stages)
         self.progress.update(self.seq, t, m, self.perception.method, tip_err, self.record.deadline_misses)
         self._preview(canvas.image, m, t)

@@ -191,9 +191,29 @@ class Perception:
                 preds[k] = tuple(self.layout.to_canvas(cam, uv))
         return preds, exp
 
+    def _camera_uv(self, camera: str, uv_canvas: tuple[float, float]) -> np.ndarray:
+        """Canvas pixels of a window on ``camera`` -> that camera's pixels (inverse of to_canvas)."""
+        reg = self.layout.regions[camera]
+        sx, sy = reg.scale
+        return np.array([(uv_canvas[0] - reg.x + 0.5) / sx - 0.5, (uv_canvas[1] - reg.y + 0.5) / sy - 0.5])
+
+    def _solve(self, m: FrameMeasurement, method: str, prior: Pose | None) -> None:
+        obs = method_subset(method, self.base, m.observations)
+        try:
+            m.poses[method] = estimate_pose(self.cams, self.base_marks, obs, method,
+                                            prior=prior if method == "joint" else None,
+                                            pixel_sigma=self.pixel_sigma)
+        except PoseError as e:
+            m.pose_errors[method] = str(e)
+
+    def record_poses(self, m: FrameMeasurement, prior: Pose | None) -> None:
+        """Solve the recorded pose methods too (after the command is out: off the critical path)."""
+        for method in self.record:
+            self._solve(m, method, prior)
+
     def measure(self, canvas: np.ndarray, frames: Mapping[str, np.ndarray | None],
                 predicted: tuple[np.ndarray, np.ndarray] | None, prior: Pose | None) -> FrameMeasurement:
-        """Track every window on ``canvas``, then solve the configured and the recorded pose methods.
+        """Track every window on ``canvas``, then solve the configured pose method.
 
         predicted: the base pose (R, t) expected now (for the search windows); prior: a Pose to
         start the joint method from.
@@ -211,18 +231,10 @@ class Perception:
             cam, mark = name.split("/", 1)
             if frames.get(cam) is None:
                 continue
-            _, uv = self.layout.to_camera(tr.uv)
-            ob = Observation(cam, mark, np.asarray(uv, float))
+            ob = Observation(cam, mark, self._camera_uv(cam, tr.uv))
             (base_obs if mark in self.base_marks else target_obs).append(ob)
         m = FrameMeasurement(tracks, base_obs, windows_started=started)
-        for method in [self.method, *self.record]:
-            obs = method_subset(method, self.base, base_obs)
-            try:
-                m.poses[method] = estimate_pose(self.cams, self.base_marks, obs, method,
-                                                prior=prior if method == "joint" else None,
-                                                pixel_sigma=self.pixel_sigma)
-            except PoseError as e:
-                m.pose_errors[method] = str(e)
+        self._solve(m, self.method, prior)
         m.target, m.target_source = self._target(target_obs)
         return m
 

@@ -1,0 +1,95 @@
+"""`jamicbot run --rig RIG` (a drop on the rig's devices) and `jamicbot bench` (a drop rehearsed
+on the physics twin).
+
+Exit 0 when the target was captured; 1 for any other outcome (timeout, lost, aborted) or a
+device failure; 2 for bad usage or a bad rig file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..rig import POSE_METHODS, load_rig
+from ..runtime.session import RunOptions, run_drop
+from .table import table
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--summary", type=Path, help="write the run summary (JSON) here")
+    p.add_argument("--log", type=Path, dest="log_dir", help="directory for the MCAP log (default: the rig's, or ./logs)")
+    p.add_argument("--no-log", action="store_true", help="write no MCAP log")
+    p.add_argument("--fast", action="store_true", help="virtual clock: as fast as the CPU goes (simulated devices only)")
+    p.add_argument("--preview", type=Path, help="write the overlay canvas to this PNG about once a second")
+    p.add_argument("--pose-method", choices=POSE_METHODS, help="override the rig's pose method")
+    p.add_argument("--law", choices=("ik", "gjm"), help="override the rig's control law")
+    p.add_argument("--no-progress", action="store_true", help="no live progress line")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a drop on the rig's devices",
+                       description="Arm, wait for drop-start, release, capture, stow; writes a log and a summary.")
+    p.add_argument("--rig", required=True, help="rig file (YAML)")
+    p.add_argument("--arm-timeout", type=float, help="seconds to wait for drop-start (default: the rig's)")
+    _common(p)
+    p.set_defaults(func=run)
+    p = sub.add_parser("bench", help="rehearse a drop on the physics twin",
+                       description="A drop on the simulated rig: every device is the twin's. "
+                                   "Scenarios: bench (default), soft-holder, tumble, or a rig file.")
+    p.add_argument("--scenario", default="bench", help="scenario name or rig file (default: bench)")
+    _common(p)
+    p.set_defaults(func=bench)
+
+
+def _override(rig, args: argparse.Namespace):
+    if args.pose_method:
+        rig = rig.model_copy(update={"pose": rig.pose.model_copy(update={"method": args.pose_method})})
+    if args.law:
+        rig = rig.model_copy(update={"control": rig.control.model_copy(update={"law": args.law})})
+    return rig
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, dict):
+        return ", ".join(f"{k} {_fmt(x)}" for k, x in v.items())
+    return "-" if v is None else str(v)
+
+
+def _report(summary: dict) -> str:
+    keys = ["outcome", "capture_time_s", "frames", "deadline_misses", "latency_ms", "pose_method",
+            "method_availability", "min_tip_to_target_mm", "pose_error", "log", "failure"]
+    rows = [(k, _fmt(summary.get(k))) for k in keys if k in summary]
+    rel = summary.get("release")
+    if isinstance(rel, dict) and "v" in rel:
+        rows.append(("release v (m/s)", _fmt([round(x, 5) for x in rel["v"]])))
+        rows.append(("release w (rad/s)", _fmt([round(x, 4) for x in rel["w"]])))
+    return table(["run summary", ""], rows)
+
+
+def _go(rig, args: argparse.Namespace, arm_timeout: float | None = None) -> int:
+    rig = _override(rig, args)
+    opts = RunOptions(fast=args.fast, log_dir=args.log_dir, log=not args.no_log,
+                      progress=not args.no_progress, preview=args.preview, arm_timeout=arm_timeout)
+    record = run_drop(rig, opts)
+    s = record.summary
+    if args.summary:
+        args.summary.parent.mkdir(parents=True, exist_ok=True)
+        args.summary.write_text(json.dumps(s, indent=2, default=str) + "\n", encoding="utf-8")
+    print(_report(s))
+    if s.get("failure"):
+        print(f"jamicbot: run failed: {s['failure']}", file=sys.stderr)
+    return 0 if s["outcome"] == "captured" else 1
+
+
+def run(args: argparse.Namespace) -> int:
+    return _go(load_rig(args.rig), args, args.arm_timeout)
+
+
+def bench(args: argparse.Namespace) -> int:
+    from ..sim.scenarios import scenario_path
+
+    return _go(load_rig(scenario_path(args.scenario)), args)
