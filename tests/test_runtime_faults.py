@@ -1,0 +1,159 @@
+"""Device faults during a drop never crash the loop: it degrades, logs why and keeps the record.
+
+Each test runs a bench drop on the twin (virtual clock) with one device wrapped so that it
+fails from a given time on.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from jamicbot.clock import VirtualClock
+from jamicbot.devices import BuildContext, DeviceNotFound, DeviceTimeout, build_devices
+from jamicbot.devices.mock import MockTrigger
+from jamicbot.geometry import load_calibration
+from jamicbot.rig import load_rig
+from jamicbot.runtime.loop import MAX_WRITE_FAILURES, DropLoop, LoopOptions
+from jamicbot.runtime.telemetry_bridge import LoopTelemetry
+from jamicbot.sim import Twin
+from jamicbot.sim.scenarios import scenario_path
+
+
+class Failing:
+    """Wraps a device: ``method`` raises ``error`` once the clock passes ``at`` (s after enable)."""
+
+    def __init__(self, dev, method: str, error: Exception, at: float) -> None:
+        self._dev, self._method, self._error, self._at = dev, method, error, at
+        self._t0 = None
+
+    def __getattr__(self, name):
+        attr = getattr(self._dev, name)
+        if name == "enable":
+            def enable():
+                self._t0 = self._dev.clock.now()
+                return attr()
+            return enable
+        if name == self._method:
+            def failing(*a, **k):
+                if self._t0 is not None and self._dev.clock.now() - self._t0 >= self._at:
+                    raise self._error
+                return attr(*a, **k)
+            return failing
+        return attr
+
+
+def _setup(window: float = 3.0, **sections):
+    rig = load_rig(scenario_path("bench"))
+    rig = rig.model_copy(update={"window": rig.window.model_copy(update={"duration": window}), **sections})
+    clock = VirtualClock()
+    twin = Twin(rig, clock)
+    devices = build_devices(rig, BuildContext(rig, clock, twin))
+    return rig, clock, twin, devices
+
+
+def _run(rig, clock, twin, devices, **opts):
+    loop = DropLoop(rig, devices, twin.believed_calibration, clock, LoopTelemetry(None),
+                    LoopOptions(progress=False, truth=twin.truth, **opts))
+    return loop, loop.run().summary
+
+
+def test_a_camera_unplugged_mid_drop_leaves_the_joint_method_with_one_camera():
+    rig, clock, twin, devices = _setup()
+    devices.cameras["right"] = Failing(devices.cameras["right"], "read", DeviceNotFound("unplugged", "right"), 1.05)
+    _, s = _run(rig, clock, twin, devices)
+    assert "right" in s["faults"]["cameras_failed"]
+    assert s["outcome"] == "captured"  # the left camera alone (with the prior) carries the joint method
+
+
+def test_command_writes_failing_abort_to_the_safe_state():
+    rig, clock, twin, devices = _setup()
+    devices.actuator = Failing(devices.actuator, "write", DeviceTimeout("no status packet", "actuator"), 1.1)
+    _, s = _run(rig, clock, twin, devices)
+    assert s["outcome"] == "aborted"
+    assert s["faults"]["command_write_failures"] >= MAX_WRITE_FAILURES
+    assert any("command writes failed" in t["reason"] for t in s["transitions"])
+    assert s["transitions"][-1]["to"] == "safe"
+
+
+def test_feedback_failing_uses_the_last_command():
+    bench = load_rig(scenario_path("bench"))
+    bus = bench.twin.model_copy(update={"servo": bench.twin.servo.model_copy(update={"kind": "bus"})})
+    rig, clock, twin, devices = _setup(twin=bus)
+    assert devices.actuator.has_feedback
+    devices.actuator = Failing(devices.actuator, "read", DeviceTimeout("no status packet", "actuator"), 1.0)
+    _, s = _run(rig, clock, twin, devices)
+    assert s["faults"]["feedback_read_failures"] > 0
+    assert s["outcome"] == "captured"
+
+
+def test_drop_start_that_never_comes_ends_on_the_arm_timeout():
+    rig, clock, twin, devices = _setup()
+    devices.drop_start = MockTrigger("drop_start", clock, at=None)
+    _, s = _run(rig, clock, twin, devices, arm_timeout=0.5)
+    assert s["outcome"] == "aborted"
+    assert "arm timeout" in s["transitions"][-2]["reason"]
+    assert s["transitions"][-1]["to"] == "safe"
+    assert s["release"] is None and s["capture_time_s"] is None
+
+
+def test_bouncing_and_repeated_triggers_are_ignored():
+    rig, clock, twin, devices = _setup()
+    trig = MockTrigger("drop_start", clock, at=None)
+    devices.drop_start = trig
+    orig = trig._arm
+
+    def arm_with_bounces():
+        orig()
+        twin.schedule_drop_start(clock.now() + 0.5)  # the capsule drops when the contact first closes
+        trig.fire(t=clock.now() + 0.5, bounces=5, bounce_interval=0.002)
+        trig.fire(t=clock.now() + 0.8)  # a second press, later
+
+    trig._arm = arm_with_bounces
+    _, s = _run(rig, clock, twin, devices)
+    assert s["outcome"] == "captured"
+    assert trig.ignored == 6
+    assert sum(t["to"] == "drop_start" for t in s["transitions"]) == 1
+
+
+def test_operator_stop_aborts_cleanly():
+    rig, clock, twin, devices = _setup()
+    loop = DropLoop(rig, devices, twin.believed_calibration, clock, LoopTelemetry(None),
+                    LoopOptions(progress=False, truth=twin.truth))
+    original = loop._cycle
+    calls = {"n": 0}
+
+    def cycle():
+        calls["n"] += 1
+        if calls["n"] == 70:  # during the drop
+            loop.request_stop("SIGINT from the operator")
+        original()
+
+    loop._cycle = cycle
+    s = loop.run().summary
+    assert s["outcome"] == "aborted"
+    assert any("SIGINT" in t["reason"] for t in s["transitions"])
+    assert all(d.state.value == "closed" for _, d in devices.all())
+
+
+def test_holder_that_fails_is_retried_and_the_unconfirmed_release_aborts():
+    from jamicbot.devices import DeviceError
+
+    bench = load_rig(scenario_path("bench"))
+    rig, clock, twin, devices = _setup(sequence=bench.sequence.model_copy(update={"require_release_confirm": True}))
+    devices.holder = Failing(devices.holder, "release", DeviceError("relay stuck", "holder"), 0.0)
+    _, s = _run(rig, clock, twin, devices)
+    assert s["faults"]["holder_failures"] > 1  # retried every frame
+    assert twin.truth().held  # the robot was never let go
+    assert s["outcome"] == "aborted"
+    assert any("not confirmed" in t["reason"] for t in s["transitions"])
+
+
+def test_missing_device_at_start_is_a_run_failure_not_a_crash():
+    rig, clock, twin, devices = _setup()
+    devices.actuator = Failing(devices.actuator, "open", DeviceNotFound("no /dev/ttyUSB0", "actuator"), -1.0)
+    devices.actuator._t0 = 0.0
+    _, s = _run(rig, clock, twin, devices)
+    assert s["outcome"] == "aborted" and "actuator cannot start" in s["failure"]
