@@ -63,7 +63,9 @@ def undistort_normalized(xyd: np.ndarray, dist: np.ndarray, iterations: int = 20
     for _ in range(iterations):
         f, J = distort_normalized(xy, dist, jacobian=True)
         r = f - xyd
-        step = np.linalg.solve(J, r[:, :, None])[:, :, 0]
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        step = np.stack([J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1],
+                         J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]], axis=1) / det[:, None]
         xy -= step
         if np.max(np.abs(step)) < 1e-15:
             break

@@ -19,7 +19,7 @@ def look_at(center: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> tuple
     center, target, up = (np.asarray(v, dtype=float) for v in (center, target, up))
     z = target - center
     z /= np.linalg.norm(z)
-    x = np.cross(z, -up)
+    x = np.cross(-up, z)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R = np.stack([x, y, z])
@@ -52,3 +52,21 @@ def example_marks(half: float = 0.05) -> dict[str, np.ndarray]:
 def example_visibility() -> dict[str, list[str]]:
     """Which marks each camera sees in the nominal pose."""
     return {"left": ["L1", "L2", "L3", "S1", "S2", "S3"], "right": ["R1", "R2", "R3", "S1", "S2", "S3"]}
+
+
+def example_board_views(n: int, pattern: tuple[int, int] = (9, 6), square: float = 0.03, seed: int = 0,
+                        tilt_deg: float = 25.0, spread: float = 0.08) -> list[tuple[np.ndarray, np.ndarray]]:
+    """n board poses (R, t) board -> world for the example rig: the board faces the cameras
+    near the rack origin, tilted up to tilt_deg and shifted up to spread metres."""
+    rng = np.random.default_rng(seed)
+    cols, rows = pattern
+    centre = np.array([(cols - 1) * square / 2, (rows - 1) * square / 2, 0.0])
+    R_wb = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # board x -> world x, y -> -z, z -> +y
+    from jamicbot.geometry.rotations import exp_so3
+    out = []
+    for _ in range(n):
+        w = np.deg2rad(rng.uniform(-tilt_deg, tilt_deg, 3)) * np.array([1.0, 1.0, 0.5])
+        R = exp_so3(w) @ R_wb
+        t = rng.uniform(-spread, spread, 3) * np.array([1.0, 0.5, 1.0]) - R @ centre
+        out.append((R, t))
+    return out

@@ -1,0 +1,76 @@
+"""Board calibration of the stereo rig on synthetic rendered chessboards (tolerances stated)."""
+
+import numpy as np
+import pytest
+
+from jamicbot.geometry import CalibrationError
+from jamicbot.geometry.board import board_points, calibrate_stereo_board, calibrate_stereo_points, detect_chessboard
+from jamicbot.geometry.board_render import render_chessboard
+from jamicbot.geometry.example import example_board_views, example_cameras
+from jamicbot.geometry.rotations import rotation_angle
+
+PATTERN, SQUARE = (9, 6), 0.03
+CAMS = example_cameras(dist=(-0.1, 0.02, 0.0005, -0.0003, 0.0))
+
+
+def board_camera(cam, R, t):
+    return cam.with_pose(cam.R @ R, cam.R @ t + cam.t)
+
+
+@pytest.fixture(scope="module")
+def images():
+    views = example_board_views(8, seed=3)
+    rng = np.random.default_rng(0)
+    out = {n: [render_chessboard(board_camera(c, R, t), PATTERN, SQUARE, noise_std=1.0, rng=rng) for R, t in views]
+           for n, c in CAMS.items()}
+    return views, out
+
+
+def test_detection_accuracy(images):
+    views, imgs = images
+    R, t = views[0]
+    truth = board_camera(CAMS["left"], R, t).project(board_points(PATTERN, SQUARE))
+    det = detect_chessboard(imgs["left"][0], PATTERN)
+    assert det.shape == (54, 2)
+    assert np.sqrt(np.mean(np.sum((det - truth) ** 2, axis=1))) < 0.15  # px
+    assert detect_chessboard(np.full((480, 640), 128, np.uint8), PATTERN) is None
+
+
+def test_stereo_calibration(images):
+    views, imgs = images
+    calls = []
+    res = calibrate_stereo_board(imgs["left"], imgs["right"], PATTERN, SQUARE, origin="view:0",
+                                 progress=lambda d, n: calls.append((d, n)))
+    assert calls[-1] == (16, 16)
+    assert res.rms_px["left"] < 0.12 and res.rms_px["right"] < 0.12 and res.bad_views == []
+    R0, t0 = views[0]
+    for n, c in CAMS.items():
+        got = res.cameras[n]
+        np.testing.assert_allclose(got.K, c.K, atol=2.0)  # px
+        assert abs(got.dist[0] - c.dist[0]) < 0.02
+        truth = board_camera(c, R0, t0)  # world = board of view 0
+        assert rotation_angle(got.R @ truth.R.T) < np.deg2rad(0.2)
+        np.testing.assert_allclose(got.center, truth.center, atol=3e-3)
+    baseline = np.linalg.norm(res.cameras["left"].center - res.cameras["right"].center)
+    assert baseline == pytest.approx(np.linalg.norm(CAMS["left"].center - CAMS["right"].center), abs=2e-3)
+    left_origin = calibrate_stereo_board(imgs["left"], imgs["right"], PATTERN, SQUARE)
+    np.testing.assert_allclose(left_origin.cameras["left"].R, np.eye(3))
+    assert "left camera" in left_origin.world_frame
+
+
+def test_bad_view_flagged_and_errors(images):
+    views, imgs = images
+    corners = {n: [detect_chessboard(im, PATTERN) for im in imgs[n]] for n in CAMS}
+    corners["right"][5] = corners["right"][5] + np.random.default_rng(1).normal(0, 1.5, (54, 2))
+    res = calibrate_stereo_points(corners, PATTERN, SQUARE, (640, 480))
+    assert res.bad_views == [5]
+    assert res.view_rms_px[5]["right"] > 3 * res.view_rms_px[0]["right"]
+    with pytest.raises(CalibrationError, match="origin"):
+        calibrate_stereo_points(corners, PATTERN, SQUARE, (640, 480), origin="view:99")
+    with pytest.raises(CalibrationError, match="origin must be"):
+        calibrate_stereo_points(corners, PATTERN, SQUARE, (640, 480), origin="rack")
+    few = {n: c[:2] for n, c in corners.items()}
+    with pytest.raises(CalibrationError, match="3 or more"):
+        calibrate_stereo_points(few, PATTERN, SQUARE, (640, 480))
+    with pytest.raises(CalibrationError, match="pair up"):
+        calibrate_stereo_board(imgs["left"], imgs["right"][:3], PATTERN, SQUARE)
