@@ -1,2 +1,9 @@
-class JamicbotError(Exception): """Base of jamicbot's own errors."""
-class UsageError(JamicbotError): """Bad input from the user (file, field, value); the CLI exits 2."""
+"""Errors shared by every layer of jamicbot."""
+
+
+class JamicbotError(Exception):
+    """Base of jamicbot's own errors."""
+
+
+class UsageError(JamicbotError):
+    """Bad input from the user (file, field, value); the CLI prints one line and exits 2."""
