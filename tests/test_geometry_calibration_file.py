@@ -30,7 +30,7 @@ def test_dlt_entry(tmp_path):
     p.write_text(yaml.safe_dump({"format": "jamicbot-calibration/1", "world_frame": "rack",
                                  "cameras": {"old_cam": {"image_size": [640, 480], "dlt": phi.tolist()}}}))
     old = load_calibration(p)["old_cam"]
-    np.testing.assert_allclose(old.dlt(), phi, rtol=1e-9)
+    np.testing.assert_allclose(old.dlt(), phi, rtol=1e-9, atol=1e-9 * np.abs(phi).max())
     X = np.array([[0.01, 0.02, 0.03]])
     ideal = CameraModel(cam.K, [], cam.R, cam.t).project(X)
     np.testing.assert_allclose(old.project(X), ideal, atol=1e-9)

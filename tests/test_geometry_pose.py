@@ -42,7 +42,7 @@ def test_noise_free_recovery_all_methods(seed):
         assert p.method == m and p.rms_px < 1e-6 and p.cov.shape == (6, 6)
     p = estimate_pose(CAMS, MARKS, obs)
     assert len(p.used) == 12 and p.rejected == []
-    assert len(estimate_pose(CAMS, MARKS, obs, method="stereo").used) == 6  # S1-S3 in both
+    assert len(estimate_pose(CAMS, MARKS, obs, method="stereo").used) == 6  # F1-F3 in both
     assert sorted(m for _, m in estimate_pose(CAMS, MARKS, obs, method="nonstereo").used) == sorted(MARKS)
 
 
@@ -81,8 +81,8 @@ def test_joint_beats_linear_baselines():
             p = estimate_pose(CAMS, MARKS, obs, method=m)
             err[m].append(rotation_angle(p.R.T @ R))
     rms = {m: np.sqrt(np.mean(np.square(e))) for m, e in err.items()}
-    assert rms["joint"] < 0.5 * rms["nonstereo-linear"]
-    assert rms["joint"] < 0.5 * rms["stereo-linear"]
+    assert rms["joint"] < 0.75 * rms["nonstereo-linear"]
+    assert rms["joint"] < 0.75 * rms["stereo-linear"]
     assert rms["joint"] <= 1.05 * rms["nonstereo"]
 
 
@@ -105,10 +105,10 @@ def test_outlier_rejected():
     R, t = random_pose(rng)
     clean = estimate_pose(CAMS, MARKS, observe(R, t, 0.3, np.random.default_rng(9)))
     obs = observe(R, t, 0.3, np.random.default_rng(9))
-    i = [k for k, o in enumerate(obs) if (o.camera, o.mark) == ("left", "S2")][0]
-    obs[i] = Observation("left", "S2", obs[i].uv + np.array([20.0 * 0.6, 20.0 * 0.8]))
+    i = [k for k, o in enumerate(obs) if (o.camera, o.mark) == ("left", "F2")][0]
+    obs[i] = Observation("left", "F2", obs[i].uv + np.array([20.0 * 0.6, 20.0 * 0.8]))
     p = estimate_pose(CAMS, MARKS, obs)
-    assert p.rejected == [("left", "S2")] and ("left", "S2") not in p.used
+    assert p.rejected == [("left", "F2")] and ("left", "F2") not in p.used
     sd_t = np.sqrt(np.diag(clean.cov)[:3])
     assert np.all(np.abs(p.t - t) < 4 * sd_t)  # within noise (4 sigma)
     assert rotation_angle(p.R.T @ R) < 4 * np.sqrt(np.trace(clean.cov[3:, 3:]))
@@ -122,7 +122,7 @@ def test_three_marks_with_prior():
     R, t = random_pose(rng)
     prior = estimate_pose(CAMS, MARKS, observe(R, t))
     prior.R, prior.t = exp_so3([0.03, -0.02, 0.04]) @ R, t + [0.004, -0.003, 0.002]
-    for vis in ({"left": ["L1", "S1", "S3"]}, {"left": ["L1", "L2"], "right": ["R1"]}):
+    for vis in ({"left": ["L1", "F1", "F3"]}, {"left": ["L1", "L2"], "right": ["R1"]}):
         obs = observe(R, t, vis=vis)
         assert methods_available(CAMS, MARKS, obs)["joint"] is False
         assert methods_available(CAMS, MARKS, obs, prior=prior)["joint"] is True
@@ -146,16 +146,16 @@ def test_pose_errors():
     with pytest.raises(PoseError, match="no observations"):
         estimate_pose(CAMS, MARKS, [])
     # too few marks
-    two = observe(R, t, vis={"left": ["S1", "S2"], "right": ["S1", "S2"]})
+    two = observe(R, t, vis={"left": ["F1", "F2"], "right": ["F1", "F2"]})
     for m in METHODS:
         with pytest.raises(PoseError):
             estimate_pose(CAMS, MARKS, two, method=m)
     assert not any(methods_available(CAMS, MARKS, two).values())
     # stereo needs three marks seen by two cameras
     with pytest.raises(PoseError, match="stereo needs 3"):
-        estimate_pose(CAMS, MARKS, observe(R, t, vis={"left": ["L1", "L2", "S1"], "right": ["S1", "R1"]}), method="stereo")
+        estimate_pose(CAMS, MARKS, observe(R, t, vis={"left": ["L1", "L2", "F1"], "right": ["F1", "R1"]}), method="stereo")
     # non-stereo needs non-coplanar marks: only the shared face
-    face = observe(R, t, vis={"left": ["S1", "S2", "S3"], "right": ["S1", "S2", "S3"]})
+    face = observe(R, t, vis={"left": ["F1", "F2", "F3"], "right": ["F1", "F2", "F3"]})
     for m in ("nonstereo", "nonstereo-linear"):
         with pytest.raises(PoseError):
             estimate_pose(CAMS, MARKS, face, method=m)

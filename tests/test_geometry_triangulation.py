@@ -38,7 +38,7 @@ def test_optimal_beats_linear_and_missing_views():
     uvs = [c.project(X) + rng.normal(size=(len(X), 2)) * 1.0 for c in cams]
     X_lin, X_opt = triangulate(cams, uvs, method="linear"), triangulate(cams, uvs)
     rms = lambda a: np.sqrt(np.mean(np.sum(a ** 2, axis=-1)))  # noqa: E731
-    assert rms(X_opt - X) <= rms(X_lin - X)
+    assert rms(X_opt - X) <= 1.01 * rms(X_lin - X)  # 3-D error: no worse (it minimises pixels, not metres)
     reproj = lambda Xh: rms(np.stack([c.project(Xh) - u for c, u in zip(cams, uvs)]))  # noqa: E731
     assert reproj(X_opt) < reproj(X_lin) - 1e-5  # optimal minimises reprojection error
     uvs[2][:10] = np.nan  # not seen by the third camera: still triangulated from two

@@ -1,9 +1,10 @@
-"""The example rig geometry (synthetic, metres): two cameras about a 10 cm base cube.
+"""The example rig geometry (synthetic, metres), matching config/parts/robot.yaml and
+config/calib/rack-stereo.yaml: two cameras about a 10 cm base cube.
 
-World (rack) frame: z up, the holder (cube centre) at the origin. Cameras at 0.8 m,
-azimuth -25 deg (left) and +25 deg (right) about the -y axis (50 deg apart), 640x480,
-f = 800 px, mild barrel distortion. Nine marks: three on the -x face (seen by the left camera
-only), three on the +x face (right camera only), three on the -y face (both cameras).
+Rack frame: z up, the holder (cube centre) at the origin, the cameras on the +x side at
+(0.75, +-0.40, 0) looking at the origin (0.85 m away, 56 deg apart), 640x480, f = 800 px,
+mild barrel distortion. Nine marks: F1-F3 on the +x face (seen by both cameras), L1-L3 on
+the +y face (left camera only), R1-R3 on the -y face (right camera only).
 Used by the pose and calibration benchmarks and tests.
 """
 
@@ -26,32 +27,28 @@ def look_at(center: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> tuple
     return R, -R @ center
 
 
-def example_cameras(distance: float = 0.8, half_angle_deg: float = 25.0, f: float = 800.0,
-                    dist=(-0.05, 0.01, 0.0, 0.0, 0.0)) -> dict[str, CameraModel]:
+def example_cameras(f: float = 800.0, dist=(-0.05, 0.01, 2e-4, -1e-4, 0.0)) -> dict[str, CameraModel]:
     """{'left', 'right'} cameras of the example rig."""
-    K = np.array([[f, 0.0, 320.0], [0.0, f, 240.0], [0.0, 0.0, 1.0]])
+    K = np.array([[f, 0.0, 319.5], [0.0, f, 239.5], [0.0, 0.0, 1.0]])
     cams = {}
-    for name, sign in (("left", -1.0), ("right", 1.0)):
-        az = np.deg2rad(sign * half_angle_deg)
-        c = distance * np.array([np.sin(az), -np.cos(az), 0.05])
-        R, t = look_at(c, np.zeros(3))
+    for name, y in (("left", 0.40), ("right", -0.40)):
+        R, t = look_at(np.array([0.75, y, 0.0]), np.zeros(3))
         cams[name] = CameraModel(K, list(dist), R, t, (640, 480))
     return cams
 
 
-def example_marks(half: float = 0.05) -> dict[str, np.ndarray]:
-    """Nine marks (base frame, m) on three faces of a cube of side 2*half."""
-    s = 0.6 * half
+def example_marks() -> dict[str, np.ndarray]:
+    """Nine marks (base frame, m) on three faces of the 10 cm base (config/parts/robot.yaml)."""
     return {
-        "L1": np.array([-half, -s, s]), "L2": np.array([-half, s, s * 0.2]), "L3": np.array([-half, -s * 0.3, -s]),
-        "R1": np.array([half, -s, s]), "R2": np.array([half, s, -s * 0.2]), "R3": np.array([half, -s * 0.4, -s]),
-        "S1": np.array([-s, -half, s]), "S2": np.array([s, -half, s * 0.5]), "S3": np.array([0.0, -half, -s]),
+        "F1": np.array([0.05, -0.03, -0.03]), "F2": np.array([0.05, 0.03, -0.03]), "F3": np.array([0.05, 0.00, 0.03]),
+        "L1": np.array([-0.03, 0.05, -0.03]), "L2": np.array([0.03, 0.05, -0.03]), "L3": np.array([0.00, 0.05, 0.03]),
+        "R1": np.array([0.03, -0.05, -0.03]), "R2": np.array([-0.03, -0.05, -0.03]), "R3": np.array([0.00, -0.05, 0.03]),
     }
 
 
 def example_visibility() -> dict[str, list[str]]:
     """Which marks each camera sees in the nominal pose."""
-    return {"left": ["L1", "L2", "L3", "S1", "S2", "S3"], "right": ["R1", "R2", "R3", "S1", "S2", "S3"]}
+    return {"left": ["L1", "L2", "L3", "F1", "F2", "F3"], "right": ["R1", "R2", "R3", "F1", "F2", "F3"]}
 
 
 def example_board_views(n: int, pattern: tuple[int, int] = (9, 6), square: float = 0.03, seed: int = 0,
@@ -61,12 +58,12 @@ def example_board_views(n: int, pattern: tuple[int, int] = (9, 6), square: float
     rng = np.random.default_rng(seed)
     cols, rows = pattern
     centre = np.array([(cols - 1) * square / 2, (rows - 1) * square / 2, 0.0])
-    R_wb = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # board x -> world x, y -> -z, z -> +y
+    R_wb = np.array([[0.0, 0, -1], [1, 0, 0], [0, -1, 0]])  # board x -> world +y, y -> -z, z -> -x
     from jamicbot.geometry.rotations import exp_so3
     out = []
     for _ in range(n):
         w = np.deg2rad(rng.uniform(-tilt_deg, tilt_deg, 3)) * np.array([1.0, 1.0, 0.5])
         R = exp_so3(w) @ R_wb
-        t = rng.uniform(-spread, spread, 3) * np.array([1.0, 0.5, 1.0]) - R @ centre
+        t = rng.uniform(-spread, spread, 3) * np.array([0.5, 1.0, 1.0]) - R @ centre
         out.append((R, t))
     return out
