@@ -1,4 +1,4 @@
-"""Synthetic chessboard images through a known camera (for tests and benchmarks).
+"""Synthetic chessboard and dot images through a known camera (for tests and benchmarks).
 
 The board frame is the calibration board: inner corner (i, j) at (i * square, j * square, 0)
 metres, i along the pattern's columns; the board carries one extra square beyond the outer
@@ -67,3 +67,25 @@ def render_chessboard(cam: CameraModel, pattern: tuple[int, int], square: float,
     if noise_std > 0:
         ideal = ideal + (rng or np.random.default_rng()).normal(0.0, noise_std, ideal.shape)
     return np.clip(np.rint(ideal), 0, 255).astype(np.uint8)
+
+
+def render_dots(cam: CameraModel, points: np.ndarray, sigma_px: float = 2.0, amplitude: float = 200.0,
+                background: float = 20.0, polarity: str = "bright", noise_std: float = 0.0,
+                rng: np.random.Generator | None = None) -> np.ndarray:
+    """Grey uint8 image of Gaussian dots (sigma_px) at the projections of world points (N,3)."""
+    w, h = cam.image_size
+    uv = cam.project(points)
+    img = np.full((h, w), float(background))
+    sign = 1.0 if polarity == "bright" else -1.0
+    r = int(np.ceil(4 * sigma_px))
+    for u, v in uv:
+        x0, y0 = int(round(u)), int(round(v))
+        xs = np.arange(max(x0 - r, 0), min(x0 + r + 1, w))
+        ys = np.arange(max(y0 - r, 0), min(y0 + r + 1, h))
+        if len(xs) == 0 or len(ys) == 0:
+            continue
+        g = np.exp(-((xs[None, :] - u) ** 2 + (ys[:, None] - v) ** 2) / (2 * sigma_px ** 2))
+        img[ys[0]:ys[-1] + 1, xs[0]:xs[-1] + 1] += sign * amplitude * g
+    if noise_std > 0:
+        img += (rng or np.random.default_rng()).normal(0.0, noise_std, img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)

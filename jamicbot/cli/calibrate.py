@@ -1,0 +1,404 @@
+"""`jamicbot calibrate board|dlt`: calibrate the stereo cameras and write the calibration file.
+
+    jamicbot calibrate board --left GLOB --right GLOB --board 9x6 --square 0.030 --out FILE
+                             [--origin left|view:N] [--plot PNG]
+    jamicbot calibrate board --rig RIG --capture N --board 9x6 --square 0.030 --out FILE
+    jamicbot calibrate dlt --object OBJ.yaml --left IMG --right IMG --out FILE
+                           [--points PTS.yaml] [--distortion] [--plot PNG]
+
+Calibration object file (``format: jamicbot-calib-object/1``):
+
+    format: jamicbot-calib-object/1
+    world_frame: rack            # the frame the object's coordinates are given in
+    dots: bright                 # bright dots on a dark ground, or dark
+    points:                      # name: [x, y, z] in metres, six or more, not coplanar
+      P01: [0.05, 0.06, 0.04]
+    order:                       # per camera: point names in image reading order (rows top to
+      left: [P01, ...]           # bottom, each row left to right); default: the points' order
+      right: [...]
+
+Points file (``format: jamicbot-calib-points/1``), instead of dot detection:
+
+    format: jamicbot-calib-points/1
+    left:  {P01: [u, v], ...}    # pixels
+    right: {P01: [u, v], ...}
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob as globmod
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import yaml
+
+from ..errors import UsageError
+from ..geometry import CalibrationError, calibrate_dlt, save_calibration
+from ..geometry.board import BAD_VIEW_FACTOR, StereoBoardCalibration, calibrate_stereo_points, detect_chessboard
+from ..geometry.calib_object import detect_dots, reading_order
+from .table import table
+
+OBJECT_FORMAT = "jamicbot-calib-object/1"
+POINTS_FORMAT = "jamicbot-calib-points/1"
+CAMERAS = ("left", "right")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="calibrate the stereo cameras (chessboard or 3-D object)",
+                       description="Calibrate the two cameras and write a jamicbot-calibration/1 file. "
+                                   "Exit 0 ok, 1 camera failure, 2 bad input.")
+    s = p.add_subparsers(dest="calibrate_command", metavar="METHOD", parser_class=type(p))
+    s.required = True
+    b = s.add_parser("board", help="chessboard views of a fixed stereo rig",
+                     description="Stereo calibration from chessboard image pairs (files, or captured from "
+                                 "the rig's cameras), with one joint refinement over all views.")
+    b.add_argument("--left", help="glob of left images (paired with --right in sorted order)")
+    b.add_argument("--right", help="glob of right images")
+    b.add_argument("--rig", help="rig file: capture views from its cameras instead of files")
+    b.add_argument("--capture", type=int, metavar="N", help="with --rig: number of views to capture")
+    b.add_argument("--left-camera", default="left", help="rig camera name of the left camera (default left)")
+    b.add_argument("--right-camera", default="right", help="rig camera name of the right camera (default right)")
+    b.add_argument("--interval", type=float, default=0.5, help="with --rig: seconds between grabs (default 0.5)")
+    b.add_argument("--save", metavar="DIR", help="with --rig: also write the captured pairs as PNG files here")
+    b.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    b.add_argument("--square", required=True, type=float, help="square side, metres")
+    b.add_argument("--origin", default="left", help="world frame: 'left' (left camera) or 'view:N' (board of view N, from 0)")
+    b.add_argument("--world-frame", help="name of the world frame written to the file (default from --origin)")
+    b.add_argument("--fit-k3", action="store_true", help="also fit k3 (needs views reaching the image corners)")
+    b.add_argument("--out", required=True, help="calibration file to write")
+    b.add_argument("--plot", metavar="PNG", help="write a residual picture")
+    b.set_defaults(func=run)
+    d = s.add_parser("dlt", help="a 3-D calibration object of known points (the paper's DLT)",
+                     description="Calibrate each camera from one image of a 3-D object of known points.")
+    d.add_argument("--object", required=True, help="calibration object file (YAML)")
+    d.add_argument("--left", required=True, help="left image")
+    d.add_argument("--right", required=True, help="right image")
+    d.add_argument("--points", help="points file with the image points (skips dot detection)")
+    d.add_argument("--distortion", action="store_true", help="also fit radial distortion k1, k2")
+    d.add_argument("--out", required=True, help="calibration file to write")
+    d.add_argument("--plot", metavar="PNG", help="write a residual picture")
+    d.set_defaults(func=run)
+
+
+class Progress:
+    """A one-line progress bar on stderr (drawn only on a terminal unless forced)."""
+
+    def __init__(self, label: str, stream=None, width: int = 30):
+        self.label, self.stream, self.width = label, stream or sys.stderr, width
+
+    def __call__(self, done: int, total: int) -> None:
+        n = int(self.width * done / max(total, 1))
+        end = "\n" if done >= total else ""
+        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (self.width - n)}] {done}/{total}{end}")
+        self.stream.flush()
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.calibrate_command == "board":
+        return _run_board(args)
+    return _run_dlt(args)
+
+
+# ------------------------------------------------------------------------------------ board
+
+def _parse_board(text: str) -> tuple[int, int]:
+    try:
+        c, r = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--board: expected COLSxROWS inner corners like 9x6, got {text!r}") from None
+    if c < 2 or r < 2:
+        raise UsageError(f"--board: need at least 2x2 inner corners, got {text!r}")
+    return c, r
+
+
+def _read_image(path: str, flag: str):
+    import cv2
+
+    img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise UsageError(f"{path}: cannot read as an image ({flag})")
+    return img
+
+
+def _files(pattern: str | None, flag: str) -> list[str]:
+    if not pattern:
+        raise UsageError(f"{flag}: missing; give {flag} GLOB (or --rig RIG --capture N)")
+    files = sorted(globmod.glob(pattern))
+    if not files:
+        raise UsageError(f"{flag}: no files match {pattern!r}; check the pattern (quote it in the shell)")
+    return files
+
+
+def capture_board_views(grab: Callable[[], tuple[np.ndarray, np.ndarray]], n: int, pattern: tuple[int, int],
+                        interval: float = 0.0, max_grabs: int | None = None,
+                        progress: Callable[[int, int], None] | None = None,
+                        sleep: Callable[[float], None] = time.sleep):
+    """Grab image pairs until n pairs show the whole board in both images.
+
+    Returns (left images, right images, left corners, right corners). grab() returns one
+    (left, right) pair; at most max_grabs (default 10 n) grabs are tried.
+    """
+    max_grabs = max_grabs or 10 * n
+    out: tuple[list, list, list, list] = ([], [], [], [])
+    for _ in range(max_grabs):
+        left, right = grab()
+        cl, cr = detect_chessboard(left, pattern), detect_chessboard(right, pattern)
+        if cl is not None and cr is not None:
+            for lst, v in zip(out, (left, right, cl, cr)):
+                lst.append(v)
+            if progress:
+                progress(len(out[0]), n)
+            if len(out[0]) == n:
+                return out
+        if interval > 0:
+            sleep(interval)
+    raise UsageError(f"captured {len(out[0])} of {n} views with the board in both cameras after {max_grabs} grabs; "
+                     "move the board into both views")
+
+
+def _capture_from_rig(args, pattern):
+    from ..devices.registry import BuildContext, build
+    from ..rig import load_rig
+
+    rig = load_rig(args.rig)
+    for flag, name in (("--left-camera", args.left_camera), ("--right-camera", args.right_camera)):
+        if name not in rig.camera_names:
+            raise UsageError(f"{args.rig}: cameras: no camera named {name!r} ({flag}); cameras are {rig.camera_names}")
+    ctx = BuildContext(rig)
+    cams = [build("camera", rig.camera(n), ctx, n) for n in (args.left_camera, args.right_camera)]
+    try:
+        for c in cams:
+            c.open()
+            c.enable()
+
+        def grab():
+            return tuple(c.read(2.0).image for c in cams)
+
+        imgs = capture_board_views(grab, args.capture, pattern, args.interval, progress=Progress("capturing"))
+    finally:
+        for c in cams:
+            c.close()
+    if args.save:
+        import cv2
+
+        d = Path(args.save)
+        d.mkdir(parents=True, exist_ok=True)
+        for i, (a, b) in enumerate(zip(imgs[0], imgs[1])):
+            cv2.imwrite(str(d / f"left_{i:03d}.png"), a)
+            cv2.imwrite(str(d / f"right_{i:03d}.png"), b)
+    return imgs, [f"capture {i}" for i in range(args.capture)]
+
+
+def _run_board(args) -> int:
+    pattern = _parse_board(args.board)
+    if not args.square > 0:
+        raise UsageError(f"--square: must be a positive length in metres, got {args.square}")
+    if args.rig:
+        if args.left or args.right:
+            raise UsageError("--rig: give either --rig RIG --capture N or --left/--right globs, not both")
+        if not args.capture or args.capture < 3:
+            raise UsageError("--capture: with --rig give the number of views to capture (3 or more)")
+        (left, right, cl, cr), names = _capture_from_rig(args, pattern)
+    else:
+        if args.capture:
+            raise UsageError("--capture: needs --rig RIG")
+        lf, rf = _files(args.left, "--left"), _files(args.right, "--right")
+        if len(lf) != len(rf):
+            raise UsageError(f"--left matches {len(lf)} files but --right {len(rf)}; they pair up in sorted order")
+        left, right, cl, cr = [], [], [], []
+        prog = Progress("finding corners")
+        total = 2 * len(lf)
+        for i, (a, b) in enumerate(zip(lf, rf)):
+            left.append(_read_image(a, "--left"))
+            right.append(_read_image(b, "--right"))
+            cl.append(detect_chessboard(left[-1], pattern))
+            prog(2 * i + 1, total)
+            cr.append(detect_chessboard(right[-1], pattern))
+            prog(2 * i + 2, total)
+        names = [Path(a).name for a in lf]
+    sizes = {(im.shape[1], im.shape[0]) for im in left + right}
+    if len(sizes) != 1:
+        raise UsageError(f"images differ in size ({sorted(sizes)}); both cameras must have one image size")
+    try:
+        res = calibrate_stereo_points({"left": cl, "right": cr}, pattern, args.square, sizes.pop(), args.origin,
+                                      fix_k3=not args.fit_k3)
+    except CalibrationError as e:
+        raise UsageError(f"calibrate board: {e}") from None
+    _print_board(res, names)
+    world = args.world_frame or ("left camera" if args.origin == "left" else f"board of view {args.origin[5:]}")
+    meta = {"world_frame": world, "calibration": {
+        "method": "board", "board": list(pattern), "square_m": args.square, "origin": args.origin,
+        "views": len(names), "rms_px": {k: round(v, 4) for k, v in res.rms_px.items()}, "bad_views": res.bad_views}}
+    save_calibration(args.out, res.cameras, meta)
+    print(f"wrote {args.out}")
+    if args.plot:
+        _plot_board(res, cl, cr, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _print_board(res: StereoBoardCalibration, names: list[str]) -> None:
+    rows = []
+    for v, d in enumerate(res.view_rms_px):
+        fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
+        rows.append((v, names[v], fmt(d["left"]), fmt(d["right"]), "BAD" if v in res.bad_views else ""))
+    print(table(["view", "image", "left rms px", "right rms px", f"flag (> {BAD_VIEW_FACTOR:g}x median)"], rows))
+    cams = [(n, f"{res.rms_px[n]:.3f}", f"{c.K[0, 0]:.1f}", f"{c.K[1, 1]:.1f}", f"{c.K[0, 2]:.1f}", f"{c.K[1, 2]:.1f}",
+             " ".join(f"{d:+.4f}" for d in c.dist)) for n, c in res.cameras.items()]
+    print(table(["camera", "rms px", "fx", "fy", "cx", "cy", "dist k1 k2 p1 p2 k3"], cams))
+    base = np.linalg.norm(res.cameras["left"].center - res.cameras["right"].center)
+    print(f"baseline {base * 1e3:.1f} mm; world frame: {res.world_frame}")
+
+
+def _plot_board(res: StereoBoardCalibration, cl, cr, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    for ax, cam, corners in zip(axes[:2], CAMERAS, (cl, cr)):
+        for c, r in zip(corners, res.residuals[cam]):
+            if c is not None and r is not None:
+                ax.quiver(c[:, 0], c[:, 1], r[:, 0], r[:, 1], angles="xy", scale_units="xy", scale=0.01, width=0.002)
+        w, h = res.cameras[cam].image_size
+        ax.set(xlim=(0, w), ylim=(h, 0), aspect="equal", title=f"{cam}: residuals x100 (rms {res.rms_px[cam]:.3f} px)")
+    v = np.arange(len(res.view_rms_px))
+    for k, cam in enumerate(CAMERAS):
+        axes[2].bar(v + 0.4 * k, [d[cam] or 0 for d in res.view_rms_px], 0.4, label=cam)
+    axes[2].set(xlabel="view", ylabel="rms px", title="per-view rms")
+    axes[2].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+# -------------------------------------------------------------------------------------- dlt
+
+def _load_yaml(path: str, flag: str):
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise UsageError(f"{path}: cannot read ({e.strerror or e}) ({flag})") from None
+    except yaml.YAMLError:
+        raise UsageError(f"{path}: not valid YAML ({flag})") from None
+
+
+def load_object(path: str) -> dict:
+    """Validated calibration object: {"world_frame", "dots", "points": {name: (3,)}, "order": {cam: [names]}}."""
+    doc = _load_yaml(path, "--object")
+    if not isinstance(doc, dict) or doc.get("format") != OBJECT_FORMAT:
+        raise UsageError(f"{path}: format: expected {OBJECT_FORMAT!r}")
+    pts = doc.get("points")
+    if not isinstance(pts, dict) or len(pts) < 6:
+        raise UsageError(f"{path}: points: expected a mapping of six or more name: [x, y, z]")
+    points = {}
+    for name, xyz in pts.items():
+        try:
+            a = np.array(xyz, dtype=float)
+        except (TypeError, ValueError):
+            a = np.zeros(0)
+        if a.shape != (3,) or not np.all(np.isfinite(a)):
+            raise UsageError(f"{path}: points.{name}: expected [x, y, z] in metres, got {xyz!r}")
+        points[str(name)] = a
+    dots = doc.get("dots", "bright")
+    if dots not in ("bright", "dark"):
+        raise UsageError(f"{path}: dots: expected bright or dark, got {dots!r}")
+    order = {}
+    for cam in CAMERAS:
+        o = (doc.get("order") or {}).get(cam, list(points))
+        if not isinstance(o, list) or sorted(map(str, o)) != sorted(points):
+            raise UsageError(f"{path}: order.{cam}: must list every point name exactly once")
+        order[cam] = [str(n) for n in o]
+    return {"world_frame": str(doc.get("world_frame", "calibration object")), "dots": dots, "points": points,
+            "order": order}
+
+
+def load_points(path: str, names: list[str]) -> dict[str, dict[str, np.ndarray]]:
+    doc = _load_yaml(path, "--points")
+    if not isinstance(doc, dict) or doc.get("format") != POINTS_FORMAT:
+        raise UsageError(f"{path}: format: expected {POINTS_FORMAT!r}")
+    out = {}
+    for cam in CAMERAS:
+        d = doc.get(cam)
+        if not isinstance(d, dict):
+            raise UsageError(f"{path}: {cam}: expected a mapping of point name: [u, v]")
+        out[cam] = {}
+        for n, uv in d.items():
+            if str(n) not in names:
+                raise UsageError(f"{path}: {cam}.{n}: not a point of the calibration object")
+            try:
+                a = np.array(uv, dtype=float)
+            except (TypeError, ValueError):
+                a = np.zeros(0)
+            if a.shape != (2,) or not np.all(np.isfinite(a)):
+                raise UsageError(f"{path}: {cam}.{n}: expected [u, v] in pixels, got {uv!r}")
+            out[cam][str(n)] = a
+    return out
+
+
+def _run_dlt(args) -> int:
+    obj = load_object(args.object)
+    names = list(obj["points"])
+    imgs = {cam: _read_image(getattr(args, cam), f"--{cam}") for cam in CAMERAS}
+    if args.points:
+        image_points = load_points(args.points, names)
+    else:
+        image_points = {}
+        prog = Progress("finding dots")
+        for k, cam in enumerate(CAMERAS):
+            dots = detect_dots(imgs[cam], obj["dots"])
+            prog(k + 1, len(CAMERAS))
+            if len(dots) != len(names):
+                raise UsageError(f"--{cam}: found {len(dots)} {obj['dots']} dots, the object has {len(names)}; "
+                                 "fix the lighting or give --points")
+            ordered = dots[reading_order(dots)]
+            image_points[cam] = dict(zip(obj["order"][cam], ordered))
+    cams, rows, residuals = {}, [], {}
+    for cam in CAMERAS:
+        used = [n for n in names if n in image_points[cam]]
+        world = np.array([obj["points"][n] for n in used])
+        uv = np.array([image_points[cam][n] for n in used]).reshape(-1, 2)
+        h, w = imgs[cam].shape[:2]
+        try:
+            res = calibrate_dlt(world, uv, distortion=args.distortion, image_size=(w, h))
+        except CalibrationError as e:
+            raise UsageError(f"calibrate dlt: {cam}: {e}") from None
+        cams[cam] = res.camera
+        residuals[cam] = (uv, res.residuals)
+        e = np.linalg.norm(res.residuals, axis=1)
+        c = res.camera
+        rows.append((cam, len(used), f"{res.rms_px:.3f}", f"{e.max():.3f}", used[int(np.argmax(e))],
+                     f"{c.K[0, 0]:.1f}", f"{c.K[1, 1]:.1f}", f"{c.K[0, 2]:.1f}", f"{c.K[1, 2]:.1f}"))
+    print(table(["camera", "points", "rms px", "max px", "worst", "fx", "fy", "cx", "cy"], rows))
+    meta = {"world_frame": obj["world_frame"], "calibration": {
+        "method": "dlt", "object": str(args.object), "distortion": bool(args.distortion),
+        "rms_px": {n: round(float(c.rms_px), 4) for n, c in cams.items()}}}
+    save_calibration(args.out, cams, meta)
+    print(f"wrote {args.out}")
+    if args.plot:
+        _plot_dlt(cams, residuals, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _plot_dlt(cams, residuals, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    for ax, cam in zip(axes, CAMERAS):
+        uv, r = residuals[cam]
+        ax.quiver(uv[:, 0], uv[:, 1], r[:, 0], r[:, 1], angles="xy", scale_units="xy", scale=0.01, width=0.003)
+        ax.plot(uv[:, 0], uv[:, 1], "k.", ms=3)
+        w, h = cams[cam].image_size
+        ax.set(xlim=(0, w), ylim=(h, 0), aspect="equal", title=f"{cam}: residuals x100 (rms {cams[cam].rms_px:.3f} px)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
