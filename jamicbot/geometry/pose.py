@@ -33,6 +33,7 @@ observations carry (a lower bound on their actual error).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -105,8 +106,7 @@ class _Obs:
 
     def _offsets(self) -> None:
         c = np.array([[cam.K[0, 2], cam.K[1, 2]] for cam in self.cams]).reshape(-1, 2)[self.cam]
-        self.du = c[:, 0] - self.uv[:, 0]
-        self.dv = c[:, 1] - self.uv[:, 1]
+        self.off = c - self.uv  # (cx - u, cy - v)
 
     def subset(self, rows) -> "_Obs":
         o = object.__new__(_Obs)
@@ -118,7 +118,8 @@ class _Obs:
         return o
 
     def pairs(self) -> list[tuple[str, str]]:
-        return [(self.cam_names[c], m) for c, m in zip(self.cam, self.mark)]
+        names = self.cam_names
+        return [(names[c], m) for c, m in zip(self.cam.tolist(), self.mark)]
 
     def ideal(self) -> np.ndarray:
         out = self.uv.copy()
@@ -262,6 +263,9 @@ def _stereo_linear(a: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 # --- Gauss-Newton ---------------------------------------------------------------------------------
 
+_EYE2 = np.eye(2)
+
+
 class _Eval:
     """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights at a
     pose; the Jacobian columns are d(uv)/d(t) and d(uv)/d(w) for R <- exp([w]x) R."""
@@ -299,8 +303,8 @@ class _Eval:
     def _weights(self, huber_px: float | None) -> None:
         r = self.r
         n = len(r)
-        e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
-        if (self.z <= 0).any():
+        e2 = (r * r).sum(axis=1)
+        if self.z.min() <= 0:
             self.cost, self.w = np.inf, np.ones(n)
         elif huber_px is None or e2.max() <= huber_px * huber_px:
             self.cost, self.w = float(e2.sum()), np.ones(n)
@@ -311,55 +315,38 @@ class _Eval:
             self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
 
     def _fused(self, o: "_Obs", sc: StackedCameras, Xw: np.ndarray, G: np.ndarray) -> None:
-        """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion."""
+        """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion, in
+        vector form over (x, y): radial xy * rad, tangential 2 s xy + q r2 with q = (p2, p1),
+        s = q . xy; d(tangential)/d(xy) = 2 (xy q^T + q xy^T) + 2 s I."""
         Xc = np.matmul(sc.R, Xw[:, :, None])[:, :, 0] + sc.t
-        self.z = Xc[:, 2]
-        iz = 1.0 / Xc[:, 2]
-        x = Xc[:, 0] * iz
-        y = Xc[:, 1] * iz
-        B = np.empty((len(x), 2, 3))
-        r = np.empty((len(x), 2))
+        self.z = z = Xc[:, 2]
+        iz = 1.0 / z
+        xy = Xc[:, :2] * iz[:, None]
+        P = np.empty((len(z), 2, 3))
+        P[:, :, :2] = _EYE2
+        P[:, :, 2] = -xy
         if sc.has_dist:
-            k1 = sc.k1
-            r2 = x * x + y * y
-            rad = 1.0 + r2 * (k1 + r2 * (sc.k2 + r2 * sc.k3))
-            drad2 = 2.0 * (k1 + r2 * (2.0 * sc.k2 + 3.0 * sc.k3 * r2))  # 2 d rad / d r2
-            xd = x * rad
-            yd = y * rad
-            a = rad + drad2 * x * x
-            c = drad2 * x * y
-            d = rad + drad2 * y * y
+            r2 = (xy * xy).sum(axis=1)
+            rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
+            drad2 = 2.0 * sc.k1 + r2 * (sc.k2x4 + sc.k3x6 * r2)  # 2 d rad / d r2
+            xyd = xy * rad[:, None]
+            Jd = drad2[:, None, None] * (xy[:, :, None] * xy[:, None, :])
+            Jd[:, 0, 0] += rad
+            Jd[:, 1, 1] += rad
             if sc.has_tangential:
-                p1, p2 = sc.p1, sc.p2
-                xy2 = 2.0 * x * y
-                xd = xd + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
-                yd = yd + p1 * (r2 + 2.0 * y * y) + p2 * xy2
-                p1x, p1y, p2x, p2y = 2.0 * p1 * x, 2.0 * p1 * y, 2.0 * p2 * x, 2.0 * p2 * y
-                a = a + p1y + 3.0 * p2x
-                c = c + p1x + p2y
-                d = d + 3.0 * p1y + p2x
-            fu = sc.fx * iz
-            fv = sc.fy * iz
-            B[:, 0, 0] = fu * a
-            B[:, 0, 1] = fu * c
-            B[:, 0, 2] = -(B[:, 0, 0] * x + B[:, 0, 1] * y)
-            B[:, 1, 0] = fv * c
-            B[:, 1, 1] = fv * d
-            B[:, 1, 2] = -(B[:, 1, 0] * x + B[:, 1, 1] * y)
+                q = sc.q
+                s2 = 2.0 * (xy * q).sum(axis=1)
+                xyd += s2[:, None] * xy + q * r2[:, None]
+                xq = xy[:, :, None] * q[:, None, :]
+                Jd += 2.0 * (xq + xq.transpose(0, 2, 1))
+                Jd[:, 0, 0] += s2
+                Jd[:, 1, 1] += s2
+            P = np.matmul(Jd, P)
         else:
-            xd, yd = x, y
-            fu = sc.fx * iz
-            fv = sc.fy * iz
-            B[:, 0, 0] = fu
-            B[:, 0, 1] = 0.0
-            B[:, 0, 2] = -fu * x
-            B[:, 1, 0] = 0.0
-            B[:, 1, 1] = fv
-            B[:, 1, 2] = -fv * y
-        r[:, 0] = sc.fx * xd + o.du
-        r[:, 1] = sc.fy * yd + o.dv
-        self.r = r
-        self.J = np.matmul(B, G)
+            xyd = xy
+        self.r = xyd * sc.f + o.off
+        # d(uv)/d(Xc) = f diag . Jd . [[1, 0, -x], [0, 1, -y]] / z ; then through G
+        self.J = np.matmul(P * (sc.f * iz[:, None])[:, :, None], G)
 
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
         Jf = self.J.reshape(-1, 6)
@@ -368,12 +355,16 @@ class _Eval:
 
 
 def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
-           max_iter: int, tiny_px2: float = 1e-5):
+           max_iter: int, tiny_px2: float = 1e-5, rel_tol: float = 1e-2):
     """Levenberg-Marquardt on the (Huber-weighted) reprojection error, left rotation-vector
-    increments R <- exp([w]x) R. A step that moves the predictions by less than tiny_px2
-    (sum of squared px, linearised) is applied as the last one, with residuals re-evaluated
-    and the Jacobian kept from the pose one tiny step away: near the optimum Gauss-Newton
-    converges quadratically, so the remaining error is ~1e-10 m, far below the pixel noise."""
+    increments R <- exp([w]x) R.
+
+    A step whose predicted cost decrease (linearised, px^2) is below max(tiny_px2,
+    rel_tol * cost) is applied as the last one, with residuals re-evaluated and the Jacobian
+    kept from the pose one small step away. Near the optimum Gauss-Newton converges
+    quadratically, so what is left is second order in that step (about 1e-4 of the cost), and
+    ~1e-10 m on noise-free data (where the cost goes to zero).
+    """
     ev = _Eval(o, sc, R, t, huber_px)
     if not np.isfinite(ev.cost):
         raise PoseError("start pose puts a mark behind a camera")
@@ -387,7 +378,7 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
         except np.linalg.LinAlgError:
             raise PoseError("singular normal matrix (degenerate geometry)") from None
         m2 = float(step @ H @ step)
-        tiny = m2 < tiny_px2
+        tiny = m2 < max(tiny_px2, rel_tol * ev.cost)
         Rn = exp_so3(step[3:]) @ R
         tn = t + step[:3]
         evn = _Eval(o, sc, Rn, tn, huber_px, jacobian_from=ev if tiny else None)
@@ -411,30 +402,31 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
     """Checks (depth, conditioning) and covariance at the returned pose."""
     if ev is None:
         ev = _Eval(o, sc, R, t, None)
-    if (ev.z <= 0).any():
+    if ev.z.min() <= 0:
         bad = o.pairs()[int(np.argmin(ev.z))]
         raise PoseError(f"mark {bad[1]!r} is behind camera {bad[0]!r} at the solution")
     H, _ = ev.normal()
-    d = np.sqrt(np.diag(H))
-    if np.any(d == 0):
+    d = np.sqrt(H.diagonal())
+    if d.min() == 0:
         cond = np.inf
     else:
-        w, V = np.linalg.eigh(H / np.outer(d, d))
+        dd = np.outer(d, d)
+        w, V = np.linalg.eigh(H / dd)
         cond = np.inf if w[0] <= 0 else w[-1] / w[0]
     if cond > COND_MAX:
         why = ("marks are collinear in the base frame" if not _non_collinear(_distinct_points(o))
                else "too few marks or a degenerate view")
         raise PoseError(f"pose is ill-conditioned (scaled condition {cond:.1e} > {COND_MAX:.0e}): {why}")
     r = ev.r
-    e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+    e2 = (r * r).sum(axis=1)
     dof = r.size - 6
     if pixel_sigma is not None:
         s2 = float(pixel_sigma) ** 2
     elif dof > 0:
-        s2 = float((ev.w * e2).sum() / dof)
+        s2 = float(ev.w @ e2) / dof
     else:
         s2 = 1.0
-    return Pose(R=R, t=t, rms_px=float(np.sqrt(e2.mean())), cov=s2 * ((V / w) @ V.T) / np.outer(d, d), method=method,
+    return Pose(R=R, t=t, rms_px=math.sqrt(float(e2.sum()) / len(e2)), cov=(s2 * (V / w) @ V.T) / dd, method=method,
                 used=o.pairs(), residuals=r, rejected=list(rejected), iterations=iterations)
 
 

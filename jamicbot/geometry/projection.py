@@ -18,7 +18,7 @@ class StackedCameras:
     """Camera parameters gathered per observation row: index (M,) into cams."""
 
     __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "has_dist", "has_tangential", "has_rational", "has_skew")
+                 "f", "q", "k2x4", "k3x6", "has_dist", "has_tangential", "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
         F = np.array([c._flat for c in cams])[np.asarray(index, dtype=int)]
@@ -27,6 +27,9 @@ class StackedCameras:
         self.fx, self.fy, self.s, self.cx, self.cy = F[:, 12], F[:, 13], F[:, 14], F[:, 15], F[:, 16]
         self.k1, self.k2, self.p1, self.p2, self.k3 = F[:, 17], F[:, 18], F[:, 19], F[:, 20], F[:, 21]
         self.k456 = F[:, 22:25]
+        self.f = F[:, 12:14]  # (fx, fy)
+        self.q = F[:, 20:18:-1]  # (p2, p1)
+        self.k2x4, self.k3x6 = 4.0 * self.k2, 6.0 * self.k3
         used = [cams[i] for i in set(np.asarray(index, dtype=int).tolist())]
         self.has_dist, self.has_tangential, self.has_rational, self.has_skew = (
             any(c._kinds[k] for c in used) for k in range(4))
