@@ -222,3 +222,24 @@ def test_pose_jacobian_matches_finite_differences(dist, skew):
         rp = P._Eval(o, sc, exp_so3(d[3:]) @ R, t + d[:3], None).r
         rm = P._Eval(o, sc, exp_so3(-d[3:]) @ R, t - d[:3], None).r
         np.testing.assert_allclose(ev.J[:, :, k], (rp - rm) / (2 * h), rtol=1e-6, atol=1e-6 * np.abs(ev.J).max())
+
+
+def test_parallel_faces_singular_for_linear_nonstereo():
+    """Three marks on each of two parallel faces, one face per camera: the paper's 12-unknown
+    system is singular (structurally), so the non-stereo methods are unavailable; the joint
+    method still works from a prior, and two adjacent faces are fine."""
+    R, t = exp_so3([0.05, -0.1, 0.08]), np.array([0.003, -0.002, 0.004])
+    obs = observe(R, t, vis={"left": ["L1", "L2", "L3"], "right": ["R1", "R2", "R3"]})
+    avail = methods_available(CAMS, MARKS, obs)
+    assert avail == {m: False for m in METHODS}
+    for m in ("nonstereo", "nonstereo-linear", "joint"):
+        with pytest.raises(PoseError, match="ill-conditioned|no start"):
+            estimate_pose(CAMS, MARKS, obs, method=m)
+    prior = estimate_pose(CAMS, MARKS, observe(R, t))
+    prior.R = exp_so3([0.02, 0.0, -0.02]) @ R
+    p = estimate_pose(CAMS, MARKS, obs, prior=prior)
+    assert rotation_angle(p.R.T @ R) < 1e-9 and np.abs(p.t - t).max() < 1e-9
+    adjacent = observe(R, t, vis={"left": ["L1", "L2", "L3"], "right": ["F1", "F2", "F3"]})
+    assert methods_available(CAMS, MARKS, adjacent)["nonstereo-linear"]
+    p = estimate_pose(CAMS, MARKS, adjacent, method="nonstereo-linear")
+    assert rotation_angle(p.R.T @ R) < 1e-9

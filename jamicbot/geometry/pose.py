@@ -10,18 +10,22 @@ Methods (``estimate_pose(..., method=...)``):
 - ``nonstereo``: the paper's arrangement, each mark used in one camera only; the paper's
   12-unknown linear system as a start, then Gauss-Newton on the reprojection error with R on
   SO(3); >= 6 marks, not coplanar in the base frame.
-- ``joint`` (default): every observation of every mark in every camera; start from the prior,
-  else the 12-unknown linear system over all observations, else the stereo fit; then
-  Levenberg-Marquardt on the reprojection error with rotation-vector increments, a Huber loss
-  (scale ``huber_px``) and rejection of gross outliers (residual above
-  max(``reject_px``, 6 sigma_hat)); works with three marks in all when a prior is given.
+- ``joint`` (default): every observation of every mark in every camera; starts tried in turn:
+  the prior, the 12-unknown linear system over all observations, the stereo fit; from each,
+  Levenberg-Marquardt on the reprojection error with rotation-vector increments and a Huber
+  loss (scale ``huber_px``), then rejection of gross outliers one at a time (residual above
+  max(``reject_px``, 6 sigma_hat), at most a third of them, keeping six). A start is accepted
+  when the solve converged and every kept residual is within that threshold (and the RMS
+  within ``max_rms_px``); works with three marks in all when a prior is given.
 - ``stereo-linear`` / ``nonstereo-linear``: the paper's linear solutions as published
   (PAPER.md; linear triangulation, R0 = [dp..][da..]^-1, or the 12-unknown system), then the
   nearest rotation by SVD. Baselines.
 
 Ill-conditioning: a linear system or a Gauss-Newton normal matrix whose Jacobi-scaled
 condition number exceeds ``COND_MAX`` = 1e8 (coplanar marks where depth is needed, collinear
-marks, a degenerate view), too few marks, or a used mark behind a camera raise PoseError.
+marks, a degenerate view, three marks on each of two parallel faces for the 12-unknown
+system), too few marks, a used mark behind a camera, or a refinement that does not converge
+to a consistent solution raise PoseError.
 
 Covariance: ``Pose.cov`` (6x6) is sigma^2 (J^T W J)^-1 of the reprojection residuals of the
 used observations at the returned pose, parameter order (t_x, t_y, t_z, w_x, w_y, w_z):
@@ -370,6 +374,7 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
         raise PoseError("start pose puts a mark behind a camera")
     lam = 1e-8
     it = 0
+    converged = False
     H, g = ev.normal()
     while it < max_iter:
         it += 1
@@ -385,16 +390,18 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
         if tiny or evn.cost <= ev.cost:
             R, t, ev = Rn, tn, evn
             if tiny:
+                converged = True
                 break
             H, g = ev.normal()
             lam = max(lam * 0.1, 1e-10)
         else:
             lam *= 10.0
-            if lam > 1e6:
+            if lam > 1e6:  # no step lowers the cost: a stationary point
+                converged = True
                 break
     if not np.isfinite(ev.cost):
         raise PoseError("the solution puts a mark behind a camera")
-    return R, t, ev, it
+    return R, t, ev, it, converged
 
 
 def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, pixel_sigma: float | None,
@@ -435,12 +442,14 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
 def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
                   observations: Sequence[Observation], method: str = "joint", prior: Pose | None = None,
                   pixel_sigma: float | None = None, huber_px: float = 2.0, reject_px: float = 3.0,
-                  max_iter: int = 10) -> Pose:
+                  max_rms_px: float = 5.0, max_iter: int = 20) -> Pose:
     """Base pose from mark observations (see the module docstring for methods and conventions).
 
     cams: {name: CameraModel}; marks: {name: (3,) base-frame metres}; observations: raw pixels.
     prior: a Pose to start the joint method from (e.g. the last frame's). huber_px: Huber loss
-    scale (px); reject_px: floor of the gross-outlier threshold (px). Raises PoseError.
+    scale (px); reject_px: floor of the gross-outlier threshold (px); max_rms_px: the joint and
+    nonstereo methods refuse a solution whose RMS residual exceeds it (a wrong local minimum;
+    the joint method then tries its next start). Raises PoseError.
     """
     if method not in METHODS:
         raise PoseError(f"unknown pose method {method!r}; use one of {', '.join(METHODS)}")
@@ -461,59 +470,98 @@ def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarra
         sc = StackedCameras(ob.cams, ob.cam)
         if method == "nonstereo-linear":
             return _finish(ob, sc, R, t, None, method, pixel_sigma)
-        R, t, ev, it = _solve(ob, sc, R, t, None, max_iter)
-        return _finish(ob, sc, R, t, ev, method, pixel_sigma, iterations=it)
+        R, t, ev, it, converged = _solve(ob, sc, R, t, None, max_iter)
+        if not converged:
+            raise PoseError(f"no convergence in {max_iter} iterations from the linear start; the linear solution was too far off")
+        pose = _finish(ob, sc, R, t, ev, method, pixel_sigma, iterations=it)
+        if pose.rms_px > max_rms_px:
+            raise PoseError(f"no pose fits the observations from the linear start (rms {pose.rms_px:.1f} px > "
+                            f"{max_rms_px:g} px); the linear solution was too far off")
+        return pose
     # joint
     nmarks = len(set(o.mark))
     if nmarks < 3:
         raise PoseError(f"joint pose needs 3 or more marks, got {nmarks} marks in {len(o.uv)} observations")
+    pts = _distinct_points(o)
+    if not _non_collinear(pts):
+        raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
+    errors: list[str] = []
+    best: Pose | None = None
+    for start in _joint_starts(o, marks, prior, pts, errors):
+        try:
+            pose, consistent = _joint_from(o, start, huber_px, reject_px, max_iter, pixel_sigma)
+        except PoseError as e:
+            errors.append(str(e))
+            continue
+        if not consistent or pose.rms_px > max_rms_px:
+            errors.append(f"no pose fits the observations from the {start[2]} start (rms {pose.rms_px:.1f} px, "
+                          f"worst {np.sqrt((pose.residuals ** 2).sum(axis=1)).max():.1f} px)")
+            continue
+        if not pose.rejected:
+            return pose  # consistent without rejecting anything: done
+        if best is None or pose.rms_px < best.rms_px:
+            best = pose
+    if best is not None:
+        return best
+    if not errors:
+        errors.append("no start")
+    raise PoseError(("joint pose failed: " if any("fits" in e for e in errors)
+                     else "joint pose has no start (give a prior): ") + "; ".join(errors))
+
+
+def _joint_starts(o: _Obs, marks, prior: Pose | None, pts: np.ndarray, errors: list[str]):
+    """Starting poses (R, t, name) for the joint method, lazily: prior, linear, stereo."""
     if prior is not None:
-        R, t = np.asarray(prior.R, dtype=float), np.asarray(prior.t, dtype=float)
-    else:
-        R = t = None
-        errors = []
-        pts = _distinct_points(o)
-        if not _non_collinear(pts):
-            raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
-        if len(o.uv) >= 6 and _non_coplanar(pts):
-            try:
-                M, t = _linear12(o)
-                R = nearest_rotation(M)
-            except PoseError as e:
-                errors.append(str(e))
-        if R is None:
-            try:
-                names, P = _stereo_points(o, "optimal")
-                R, t = _kabsch(np.array([np.asarray(marks[m], dtype=float) for m in names]), P)
-            except PoseError as e:
-                errors.append(str(e))
-        if R is None:
-            raise PoseError("joint pose has no start (give a prior): " + "; ".join(errors))
+        yield np.asarray(prior.R, dtype=float), np.asarray(prior.t, dtype=float), "prior"
+    if len(o.uv) >= 6 and _non_coplanar(pts):
+        try:
+            M, t = _linear12(o)
+            yield nearest_rotation(M), t, "linear"
+        except PoseError as e:
+            errors.append(str(e))
+    try:
+        names, P = _stereo_points(o, "optimal")
+        yield (*_kabsch(np.array([np.asarray(marks[m], dtype=float) for m in names]), P), "stereo")
+    except PoseError as e:
+        errors.append(str(e))
+
+
+def _joint_from(o: _Obs, start, huber_px: float, reject_px: float, max_iter: int,
+                pixel_sigma) -> tuple[Pose, bool]:
+    """Robust LM from one start, then rejection of gross outliers one at a time (at most a
+    third of the observations, keeping at least six so that an outlier stays identifiable).
+    Returns the pose and whether it converged with every kept residual within the outlier
+    threshold."""
+    R, t, _ = start
     sc = StackedCameras(o.cams, o.cam)
-    R, t, ev, it = _solve(o, sc, R, t, huber_px, max_iter)
+    R, t, ev, it, converged = _solve(o, sc, R, t, huber_px, max_iter)
     rejected: list[tuple[str, str]] = []
-    while len(o.uv) > 3:
+    max_reject = len(o.uv) // 3
+    while True:
         e = np.sqrt(ev.r[:, 0] ** 2 + ev.r[:, 1] ** 2)
         sigma = np.sort(e)[len(e) // 2] / 1.1774  # median of a 2-D Gaussian error norm is 1.1774 sigma
         worst = int(np.argmax(e))
-        if e[worst] <= max(reject_px, 6.0 * sigma):
+        consistent = converged and bool(e[worst] <= max(reject_px, 6.0 * sigma))
+        if consistent or len(o.uv) <= 6 or len(rejected) >= max_reject:
             break
-        keep = np.delete(np.arange(len(o.uv)), worst)
-        sub = o.subset(keep)
+        sub = o.subset(np.delete(np.arange(len(o.uv)), worst))
         if len(set(sub.mark)) < 3:
             break
         rejected.append(o.pairs()[worst])
         o = sub
         sc = StackedCameras(o.cams, o.cam)
-        R, t, ev, it2 = _solve(o, sc, R, t, huber_px, max_iter)
+        R, t, ev, it2, converged = _solve(o, sc, R, t, huber_px, max_iter)
         it += it2
-    return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it)
+    return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it), consistent
 
 
 def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
                       observations: Sequence[Observation], prior: Pose | None = None) -> dict[str, bool]:
-    """Which methods could run on these observations (mark-count and base-frame geometry
-    checks only; a degenerate view can still make estimate_pose raise)."""
+    """Which methods could run on these observations: mark counts and base-frame geometry,
+    and for the non-stereo methods (and the joint method's linear start) the condition of the
+    12-unknown linear system, which is singular for some layouts (e.g. three marks on each of
+    two parallel faces, one face per camera). About 0.1 ms; a degenerate view can still make
+    estimate_pose raise."""
     try:
         o = _Obs(cams, marks, observations)
     except PoseError:
@@ -521,8 +569,16 @@ def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.nd
     smarks = _stereo_marks(o)
     stereo = len(smarks) >= 3 and _non_collinear(np.array([marks[m] for m in smarks], dtype=float))
     pts = _distinct_points(o) if len(o.uv) else np.zeros((0, 3))
-    nonstereo = len(pts) >= 6 and _non_coplanar(pts)
+
+    def linear_ok(sub: _Obs) -> bool:
+        try:
+            _linear12(sub)
+            return True
+        except PoseError:
+            return False
+
+    nonstereo = len(pts) >= 6 and _non_coplanar(pts) and linear_ok(o.subset(_one_camera_per_mark(o)))
     joint = len(pts) >= 3 and _non_collinear(pts) and (
-        prior is not None or stereo or (len(o.uv) >= 6 and _non_coplanar(pts)))
+        prior is not None or stereo or nonstereo or (len(o.uv) >= 6 and _non_coplanar(pts) and linear_ok(o)))
     return {"joint": joint, "stereo": stereo, "nonstereo": nonstereo,
             "stereo-linear": stereo, "nonstereo-linear": nonstereo}
