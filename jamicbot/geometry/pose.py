@@ -276,16 +276,9 @@ class _Eval:
 
     __slots__ = ("r", "z", "J", "w", "cost")
 
-    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
-                 jacobian_from: "_Eval | None" = None):
+    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
         Ra = o.a @ R.T
         n = len(Ra)
-        if jacobian_from is not None:  # residuals only; keep the Jacobian of a nearby pose
-            pr, self.z = sc.project(Ra + t)
-            self.r = pr - o.uv
-            self.J = jacobian_from.J
-            self._weights(huber_px)
-            return
         # dXw/d(t, w) = [I | -[Ra]x]; camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6)
         S = np.zeros((n, 3, 3))
         S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = Ra[:, 2], -Ra[:, 1], Ra[:, 0]
@@ -352,6 +345,15 @@ class _Eval:
         # d(uv)/d(Xc) = f diag . Jd . [[1, 0, -x], [0, 1, -y]] / z ; then through G
         self.J = np.matmul(P * (sc.f * iz[:, None])[:, :, None], G)
 
+    def stepped(self, step: np.ndarray, huber_px: float | None) -> "_Eval":
+        """The evaluation after a small step, to first order (r + J step; J and z kept):
+        exact to second order in the step, used for the last, tiny step."""
+        ev = object.__new__(_Eval)
+        ev.r = self.r + (self.J.reshape(-1, 6) @ step).reshape(-1, 2)
+        ev.z, ev.J = self.z, self.J
+        ev._weights(huber_px)
+        return ev
+
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
         Jf = self.J.reshape(-1, 6)
         Jw = Jf * np.repeat(self.w, 2)[:, None]
@@ -364,10 +366,10 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
     increments R <- exp([w]x) R.
 
     A step whose predicted cost decrease (linearised, px^2) is below max(tiny_px2,
-    rel_tol * cost) is applied as the last one, with residuals re-evaluated and the Jacobian
-    kept from the pose one small step away. Near the optimum Gauss-Newton converges
-    quadratically, so what is left is second order in that step (about 1e-4 of the cost), and
-    ~1e-10 m on noise-free data (where the cost goes to zero).
+    rel_tol * cost) is applied as the last one, with the residuals updated to first order
+    (r + J step) and the Jacobian kept. Near the optimum Gauss-Newton converges quadratically,
+    so what is left is second order in that step (about 1e-4 of the cost), and ~1e-10 m on
+    noise-free data (where the cost goes to zero).
     """
     ev = _Eval(o, sc, R, t, huber_px)
     if not np.isfinite(ev.cost):
@@ -386,7 +388,7 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
         tiny = m2 < max(tiny_px2, rel_tol * ev.cost)
         Rn = exp_so3(step[3:]) @ R
         tn = t + step[:3]
-        evn = _Eval(o, sc, Rn, tn, huber_px, jacobian_from=ev if tiny else None)
+        evn = ev.stepped(step, huber_px) if tiny else _Eval(o, sc, Rn, tn, huber_px)
         if tiny or evn.cost <= ev.cost:
             R, t, ev = Rn, tn, evn
             if tiny:
@@ -482,12 +484,9 @@ def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarra
     nmarks = len(set(o.mark))
     if nmarks < 3:
         raise PoseError(f"joint pose needs 3 or more marks, got {nmarks} marks in {len(o.uv)} observations")
-    pts = _distinct_points(o)
-    if not _non_collinear(pts):
-        raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
     errors: list[str] = []
     best: Pose | None = None
-    for start in _joint_starts(o, marks, prior, pts, errors):
+    for start in _joint_starts(o, marks, prior, errors):
         try:
             pose, consistent = _joint_from(o, start, huber_px, reject_px, max_iter, pixel_sigma)
         except PoseError as e:
@@ -509,10 +508,13 @@ def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarra
                      else "joint pose has no start (give a prior): ") + "; ".join(errors))
 
 
-def _joint_starts(o: _Obs, marks, prior: Pose | None, pts: np.ndarray, errors: list[str]):
+def _joint_starts(o: _Obs, marks, prior: Pose | None, errors: list[str]):
     """Starting poses (R, t, name) for the joint method, lazily: prior, linear, stereo."""
     if prior is not None:
         yield np.asarray(prior.R, dtype=float), np.asarray(prior.t, dtype=float), "prior"
+    pts = _distinct_points(o)
+    if not _non_collinear(pts):
+        raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
     if len(o.uv) >= 6 and _non_coplanar(pts):
         try:
             M, t = _linear12(o)
