@@ -55,6 +55,9 @@ def test_decompose_any_scaled_P():
     np.testing.assert_allclose(K, cam.K, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(R, cam.R, atol=1e-10)
     np.testing.assert_allclose(t, cam.t, atol=1e-10)
+    back = CameraModel.from_P(P, (640, 480))
+    np.testing.assert_allclose(back.P, cam.P, rtol=1e-10, atol=1e-10 * np.abs(cam.P).max())
+    assert back.image_size == (640, 480)
     with pytest.raises(ValueError, match="singular"):
         decompose_dlt(np.zeros((3, 4)))
 

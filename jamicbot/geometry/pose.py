@@ -153,14 +153,6 @@ def _non_coplanar(pts: np.ndarray) -> bool:
     return len(pts) >= 4 and _scatter_sv(pts)[2] ** 2 > 1.0 / COND_MAX
 
 
-def _scaled_cond(H: np.ndarray) -> float:
-    d = np.sqrt(np.abs(np.diag(H)))
-    if np.any(d == 0):
-        return np.inf
-    ev = np.linalg.eigvalsh(H / np.outer(d, d))
-    return np.inf if ev[0] <= 0 else float(ev[-1] / ev[0])
-
-
 # --- observation selection -----------------------------------------------------------------------
 
 def _stereo_marks(o: _Obs) -> list[str]:

@@ -1,23 +1,10 @@
-"""Rotations: rotation vectors (axis * angle, radians), skew matrices, projection onto SO(3)."""
+"""Rotations: rotation vectors (axis * angle, radians) and projection onto SO(3)."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrix [v]x with [v]x @ w == v x w; v (3,) or (N,3) -> (3,3) or (N,3,3)."""
-    v = np.asarray(v, dtype=float)
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1] = -v[..., 2]
-    out[..., 0, 2] = v[..., 1]
-    out[..., 1, 0] = v[..., 2]
-    out[..., 1, 2] = -v[..., 0]
-    out[..., 2, 0] = -v[..., 1]
-    out[..., 2, 1] = v[..., 0]
-    return out
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
