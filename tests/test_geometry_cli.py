@@ -9,8 +9,9 @@ import yaml
 
 import jamicbot.cli as cli
 from jamicbot.cli.calibrate import capture_board_views, load_object
-from jamicbot.geometry import load_calibration, read_calibration
-from jamicbot.geometry.board_render import render_chessboard, render_dots
+from jamicbot.geometry import detect_chessboard, load_calibration, read_calibration
+from jamicbot.geometry.board import charuco_board
+from jamicbot.geometry.board_render import render_charuco, render_chessboard, render_dots
 from jamicbot.geometry.example import example_board_views, example_cameras
 from jamicbot.geometry.rotations import rotation_angle
 
@@ -91,10 +92,33 @@ def test_board_capture_from_rig(board_dir, tmp_path, capsys):
     assert rotation_angle(cams["left"].R @ truth.R.T) < np.deg2rad(0.3)
 
 
+def test_board_charuco(tmp_path, capsys):
+    board = charuco_board((9, 6), 0.03, 0.022, "DICT_4X4_50")
+    rng = np.random.default_rng(2)
+    for i, (R, t) in enumerate(example_board_views(6, seed=7, spread=0.25)):  # views cut by the image edge (26-54 corners)
+        for n, c in CAMS.items():
+            img = render_charuco(c.with_pose(c.R @ R, c.R @ t + c.t), board, 0.03, noise_std=1.0, rng=rng)
+            cv2.imwrite(str(tmp_path / f"{n}_{i:02d}.png"), img)
+    out = tmp_path / "calib.yaml"
+    code = cli.main(["calibrate", "board", "--left", str(tmp_path / "left_*.png"), "--right", str(tmp_path / "right_*.png"),
+                     "--board", "9x6", "--square", "0.03", "--charuco", "DICT_4X4_50", "--marker", "0.022",
+                     "--out", str(out), "--plot", str(tmp_path / "p.png")])
+    assert code == 0, capsys.readouterr().err
+    cams = load_calibration(out)
+    for n, c in CAMS.items():
+        np.testing.assert_allclose(cams[n].K, c.K, atol=3.0)
+        assert cams[n].rms_px < 0.15
+    base = np.linalg.norm(cams["left"].center - cams["right"].center)
+    assert base == pytest.approx(np.linalg.norm(CAMS["left"].center - CAMS["right"].center), abs=3e-3)
+    assert cli.main(["calibrate", "board", "--left", "x", "--right", "y", "--board", "9x6", "--square", "0.03",
+                     "--charuco", "DICT_9X9", "--out", str(out)]) == 2
+    assert "unknown ChArUco dictionary" in capsys.readouterr().err
+
+
 def test_capture_loop_gives_up():
     blank = np.full((480, 640), 128, np.uint8)
     with pytest.raises(Exception, match="captured 0 of 3 views"):
-        capture_board_views(lambda: (blank, blank), 3, (9, 6), max_grabs=4)
+        capture_board_views(lambda: (blank, blank), 3, lambda im: detect_chessboard(im, (9, 6)), max_grabs=4)
 
 
 def _dot_images(tmp_path, obj):

@@ -3,6 +3,7 @@
     jamicbot calibrate board --left GLOB --right GLOB --board 9x6 --square 0.030 --out FILE
                              [--origin left|view:N] [--plot PNG]
     jamicbot calibrate board --rig RIG --capture N --board 9x6 --square 0.030 --out FILE
+    jamicbot calibrate board ... --charuco DICT_4X4_50 [--marker 0.022]   (a ChArUco board)
     jamicbot calibrate dlt --object OBJ.yaml --left IMG --right IMG --out FILE
                            [--points PTS.yaml] [--distortion] [--plot PNG]
 
@@ -38,7 +39,8 @@ import yaml
 
 from ..errors import UsageError
 from ..geometry import CalibrationError, calibrate_dlt, save_calibration
-from ..geometry.board import BAD_VIEW_FACTOR, StereoBoardCalibration, calibrate_stereo_points, detect_chessboard
+from ..geometry.board import (BAD_VIEW_FACTOR, StereoBoardCalibration, calibrate_stereo_points, charuco_board,
+                              detect_charuco, detect_chessboard)
 from ..geometry.calib_object import detect_dots, reading_order
 from .table import table
 
@@ -66,6 +68,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--save", metavar="DIR", help="with --rig: also write the captured pairs as PNG files here")
     b.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
     b.add_argument("--square", required=True, type=float, help="square side, metres")
+    b.add_argument("--charuco", metavar="DICT", help="a ChArUco board with this aruco dictionary (e.g. DICT_4X4_50); "
+                                                    "--board still counts inner corners")
+    b.add_argument("--marker", type=float, help="with --charuco: marker side, metres (default 0.75 x --square)")
     b.add_argument("--origin", default="left", help="world frame: 'left' (left camera) or 'view:N' (board of view N, from 0)")
     b.add_argument("--world-frame", help="name of the world frame written to the file (default from --origin)")
     b.add_argument("--fit-k3", action="store_true", help="also fit k3 (needs views reaching the image corners)")
@@ -133,11 +138,11 @@ def _files(pattern: str | None, flag: str) -> list[str]:
     return files
 
 
-def capture_board_views(grab: Callable[[], tuple[np.ndarray, np.ndarray]], n: int, pattern: tuple[int, int],
-                        interval: float = 0.0, max_grabs: int | None = None,
+def capture_board_views(grab: Callable[[], tuple[np.ndarray, np.ndarray]], n: int,
+                        detect: Callable[[np.ndarray], object], interval: float = 0.0, max_grabs: int | None = None,
                         progress: Callable[[int, int], None] | None = None,
                         sleep: Callable[[float], None] = time.sleep):
-    """Grab image pairs until n pairs show the whole board in both images.
+    """Grab image pairs until n pairs show the board (detect(image) not None) in both images.
 
     Returns (left images, right images, left corners, right corners). grab() returns one
     (left, right) pair; at most max_grabs (default 10 n) grabs are tried.
@@ -146,7 +151,7 @@ def capture_board_views(grab: Callable[[], tuple[np.ndarray, np.ndarray]], n: in
     out: tuple[list, list, list, list] = ([], [], [], [])
     for _ in range(max_grabs):
         left, right = grab()
-        cl, cr = detect_chessboard(left, pattern), detect_chessboard(right, pattern)
+        cl, cr = detect(left), detect(right)
         if cl is not None and cr is not None:
             for lst, v in zip(out, (left, right, cl, cr)):
                 lst.append(v)
@@ -160,7 +165,7 @@ def capture_board_views(grab: Callable[[], tuple[np.ndarray, np.ndarray]], n: in
                      "move the board into both views")
 
 
-def _capture_from_rig(args, pattern):
+def _capture_from_rig(args, detect):
     from ..devices.registry import BuildContext, build
     from ..rig import load_rig
 
@@ -178,7 +183,7 @@ def _capture_from_rig(args, pattern):
         def grab():
             return tuple(c.read(2.0).image for c in cams)
 
-        imgs = capture_board_views(grab, args.capture, pattern, args.interval, progress=Progress("capturing"))
+        imgs = capture_board_views(grab, args.capture, detect, args.interval, progress=Progress("capturing"))
     finally:
         for c in cams:
             c.close()
@@ -197,12 +202,22 @@ def _run_board(args) -> int:
     pattern = _parse_board(args.board)
     if not args.square > 0:
         raise UsageError(f"--square: must be a positive length in metres, got {args.square}")
+    if args.charuco:
+        try:
+            board = charuco_board(pattern, args.square, args.marker or 0.75 * args.square, args.charuco)
+        except CalibrationError as e:
+            raise UsageError(f"--charuco: {e}") from None
+        detect = lambda im: detect_charuco(im, board)  # noqa: E731
+    else:
+        if args.marker:
+            raise UsageError("--marker: only with --charuco")
+        detect = lambda im: detect_chessboard(im, pattern)  # noqa: E731
     if args.rig:
         if args.left or args.right:
             raise UsageError("--rig: give either --rig RIG --capture N or --left/--right globs, not both")
         if not args.capture or args.capture < 3:
             raise UsageError("--capture: with --rig give the number of views to capture (3 or more)")
-        (left, right, cl, cr), names = _capture_from_rig(args, pattern)
+        (left, right, cl, cr), names = _capture_from_rig(args, detect)
     else:
         if args.capture:
             raise UsageError("--capture: needs --rig RIG")
@@ -215,9 +230,9 @@ def _run_board(args) -> int:
         for i, (a, b) in enumerate(zip(lf, rf)):
             left.append(_read_image(a, "--left"))
             right.append(_read_image(b, "--right"))
-            cl.append(detect_chessboard(left[-1], pattern))
+            cl.append(detect(left[-1]))
             prog(2 * i + 1, total)
-            cr.append(detect_chessboard(right[-1], pattern))
+            cr.append(detect(right[-1]))
             prog(2 * i + 2, total)
         names = [Path(a).name for a in lf]
     sizes = {(im.shape[1], im.shape[0]) for im in left + right}
@@ -231,7 +246,8 @@ def _run_board(args) -> int:
     _print_board(res, names)
     world = args.world_frame or ("left camera" if args.origin == "left" else f"board of view {args.origin[5:]}")
     meta = {"world_frame": world, "calibration": {
-        "method": "board", "board": list(pattern), "square_m": args.square, "origin": args.origin,
+        "method": "charuco " + args.charuco if args.charuco else "board", "board": list(pattern),
+        "square_m": args.square, "origin": args.origin,
         "views": len(names), "rms_px": {k: round(v, 4) for k, v in res.rms_px.items()}, "bad_views": res.bad_views}}
     save_calibration(args.out, res.cameras, meta)
     print(f"wrote {args.out}")
@@ -263,6 +279,8 @@ def _plot_board(res: StereoBoardCalibration, cl, cr, path: str) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
     for ax, cam, corners in zip(axes[:2], CAMERAS, (cl, cr)):
         for c, r in zip(corners, res.residuals[cam]):
+            if isinstance(c, tuple):  # ChArUco (ids, uv)
+                c = c[1]
             if c is not None and r is not None:
                 ax.quiver(c[:, 0], c[:, 1], r[:, 0], r[:, 1], angles="xy", scale_units="xy", scale=0.01, width=0.002)
         w, h = res.cameras[cam].image_size

@@ -5,7 +5,7 @@ X_world = pose.R @ a + pose.t. Pixels are raw (distortion present) unless called
 """
 
 from jamicbot.geometry.board import (StereoBoardCalibration, board_points, calibrate_stereo_board,
-                                     calibrate_stereo_points, detect_chessboard)
+                                     calibrate_stereo_points, charuco_board, detect_charuco, detect_chessboard)
 from jamicbot.geometry.calibration_file import load_calibration, read_calibration, save_calibration
 from jamicbot.geometry.camera import CameraModel, decompose_dlt
 from jamicbot.geometry.dlt import CalibrationError, DltCalibration, calibrate_dlt
@@ -14,6 +14,7 @@ from jamicbot.geometry.triangulation import triangulate
 
 __all__ = [
     "CameraModel", "decompose_dlt", "load_calibration", "read_calibration", "save_calibration",
-    "calibrate_stereo_board", "calibrate_stereo_points", "detect_chessboard", "board_points",
-    "StereoBoardCalibration", "calibrate_dlt", "CalibrationError", "DltCalibration", "triangulate", "estimate_pose", "Observation", "Pose", "PoseError", "methods_available",
+    "calibrate_stereo_board", "calibrate_stereo_points", "detect_chessboard", "detect_charuco", "charuco_board",
+    "board_points", "StereoBoardCalibration", "calibrate_dlt", "CalibrationError", "DltCalibration",
+    "triangulate", "estimate_pose", "Observation", "Pose", "PoseError", "methods_available",
 ]

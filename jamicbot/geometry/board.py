@@ -1,11 +1,11 @@
-"""Chessboard calibration of a fixed stereo rig (left, right).
+"""Chessboard (or ChArUco) calibration of a fixed stereo rig (left, right).
 
-Steps: sub-pixel chessboard corners in every image; intrinsics per camera (OpenCV's
-calibrateCamera as the start); stereo extrinsics from the per-view board poses (rotation
-chordal mean); then one joint Levenberg-Marquardt refinement (our own, dense normal
-equations, block-wise finite-difference Jacobian) of both cameras' fx, fy, cx, cy, k1, k2,
-p1, p2 (and k3 unless fixed), the
-right camera's pose relative to the left, and every board pose, over all corners of all views.
+Steps: sub-pixel corners in every image (a whole chessboard, or a ChArUco board where
+partial views count); intrinsics per camera (OpenCV's calibrateCamera as the start); stereo
+extrinsics from the per-view board poses (rotation chordal mean); then one joint
+Levenberg-Marquardt refinement (our own: dense normal equations, block-wise finite-difference
+Jacobian) of both cameras' fx, fy, cx, cy, k1, k2, p1, p2 (and k3 unless fixed), the right
+camera's pose relative to the left, and every board pose, over all corners of all views.
 
 Board frame: inner corner (i, j) at (i * square, j * square, 0) m. World frame: the left
 camera (origin="left") or the board of view N (origin="view:N", N counted from 0 over the
@@ -62,6 +62,32 @@ def detect_chessboard(image: np.ndarray, pattern: tuple[int, int]) -> np.ndarray
     return c
 
 
+#: ChArUco dictionaries accepted by name (OpenCV's aruco module)
+CHARUCO_DICTS = ("DICT_4X4_50", "DICT_4X4_100", "DICT_5X5_50", "DICT_5X5_100", "DICT_6X6_50", "DICT_6X6_250",
+                 "DICT_ARUCO_ORIGINAL")
+
+
+def charuco_board(pattern: tuple[int, int], square: float, marker: float, dictionary: str = "DICT_4X4_50"):
+    """OpenCV CharucoBoard with pattern = inner corners (columns, rows), i.e. one square more
+    each way; its corner id k is our inner corner (k % columns, k // columns)."""
+    if dictionary not in CHARUCO_DICTS:
+        raise CalibrationError(f"unknown ChArUco dictionary {dictionary!r}; use one of {', '.join(CHARUCO_DICTS)}")
+    if not 0 < marker < square:
+        raise CalibrationError(f"marker side {marker} m must be positive and smaller than the square {square} m")
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
+    return cv2.aruco.CharucoBoard((pattern[0] + 1, pattern[1] + 1), square, marker, d)
+
+
+def detect_charuco(image: np.ndarray, board, min_corners: int = 6) -> tuple[np.ndarray, np.ndarray] | None:
+    """ChArUco corners: (ids (K,), sub-pixel uv (K,2)) with ids indexing board_points, or None
+    when fewer than min_corners are found. Partial views are fine."""
+    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    cc, ci, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(gray)
+    if cc is None or ci is None or len(ci) < min_corners:
+        return None
+    return ci.ravel().astype(int), cc.reshape(-1, 2).astype(float)
+
+
 @dataclass
 class StereoBoardCalibration:
     """Result of calibrate_stereo_board: cameras in the chosen world frame, RMS (px)."""
@@ -104,11 +130,10 @@ def _block_residual(x: np.ndarray, ci: int, slot: int, X: np.ndarray, uv: np.nda
     return (_project(K, d, Rb, tb, X) - uv).ravel()
 
 
-def _refine(x0: np.ndarray, free: np.ndarray, blocks: list, X: np.ndarray, max_iter: int = 50):
+def _refine(x0: np.ndarray, free: np.ndarray, blocks: list, max_iter: int = 50):
     """Levenberg-Marquardt over all parameters; the Jacobian by forward differences, block by
     block (a view's pose only touches that view's corners, a camera's intrinsics only its own)."""
-    n2 = 2 * len(X)
-    nb = len(blocks)
+    starts = np.concatenate([[0], np.cumsum([2 * len(b[4]) for b in blocks])])
 
     def params_of(ci, slot):
         idx = list(range(9 * ci, 9 * ci + 9)) + (list(range(18, 24)) if ci == 1 else []) \
@@ -116,20 +141,20 @@ def _refine(x0: np.ndarray, free: np.ndarray, blocks: list, X: np.ndarray, max_i
         return [i for i in idx if free[i]]
 
     cols = {i: k for k, i in enumerate(np.flatnonzero(free))}
-    deps = [params_of(ci, slot) for ci, _, slot, _ in blocks]
+    deps = [params_of(ci, slot) for ci, _, slot, _, _ in blocks]
 
     def residuals(x):
-        return np.concatenate([_block_residual(x, ci, slot, X, uv) for ci, _, slot, uv in blocks])
+        return np.concatenate([_block_residual(x, ci, slot, Xb, uv) for ci, _, slot, Xb, uv in blocks])
 
     def jacobian(x, r):
-        J = np.zeros((nb * n2, len(cols)))
-        for b, ((ci, _, slot, uv), dep) in enumerate(zip(blocks, deps)):
-            rb = r[b * n2:(b + 1) * n2]
+        J = np.zeros((starts[-1], len(cols)))
+        for b, ((ci, _, slot, Xb, uv), dep) in enumerate(zip(blocks, deps)):
+            a, e = starts[b], starts[b + 1]
             for i in dep:
                 h = 1e-7 * max(1.0, abs(x[i]))
                 xp = x.copy()
                 xp[i] += h
-                J[b * n2:(b + 1) * n2, cols[i]] = (_block_residual(xp, ci, slot, X, uv) - rb) / h
+                J[a:e, cols[i]] = (_block_residual(xp, ci, slot, Xb, uv) - r[a:e]) / h
         return J
 
     x = x0.copy()
@@ -160,16 +185,30 @@ def _refine(x0: np.ndarray, free: np.ndarray, blocks: list, X: np.ndarray, max_i
     return x, r
 
 
-def calibrate_stereo_points(corners: dict[str, Sequence[np.ndarray | None]], pattern: tuple[int, int],
+def _as_ids(view, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    if view is None:
+        return None
+    if isinstance(view, tuple):
+        ids, uv = view
+        return np.asarray(ids, dtype=int), np.asarray(uv, dtype=float).reshape(-1, 2)
+    uv = np.asarray(view, dtype=float).reshape(-1, 2)
+    if len(uv) != n:
+        raise CalibrationError(f"a view has {len(uv)} corners, the board has {n}; give (ids, uv) for partial views")
+    return np.arange(n), uv
+
+
+def calibrate_stereo_points(corners: dict[str, Sequence], pattern: tuple[int, int],
                             square: float, image_size: tuple[int, int], origin: str = "left",
                             fix_k3: bool = True) -> StereoBoardCalibration:
-    """Stereo calibration from detected corners: corners["left"][v] is (N,2) or None (board not
-    found in view v), the same for "right"; image_size (width, height) shared by both cameras.
+    """Stereo calibration from detected corners: corners["left"][v] is the (N,2) corners of a
+    whole board, an (ids, uv) pair for a partial view (ChArUco), or None (board not found in
+    view v); the same for "right"; image_size (width, height) shared by both cameras.
     fix_k3 keeps k3 = 0 (boards that do not reach the image corners cannot determine it)."""
     nviews = len(corners["left"])
     if len(corners["right"]) != nviews:
         raise CalibrationError("left and right need the same number of views")
-    obj = board_points(pattern, square).astype(np.float32)
+    X = board_points(pattern, square)
+    corners = {cam: [_as_ids(v, len(X)) for v in corners[cam]] for cam in CAMERAS}
     both = [v for v in range(nviews) if corners["left"][v] is not None and corners["right"][v] is not None]
     if len(both) < 3:
         raise CalibrationError(f"the board was found in both cameras in {len(both)} views; need 3 or more")
@@ -186,7 +225,8 @@ def calibrate_stereo_points(corners: dict[str, Sequence[np.ndarray | None]], pat
         views = [v for v in range(nviews) if corners[cam][v] is not None]
         if len(views) < 3:
             raise CalibrationError(f"the board was found in {len(views)} {cam} images; need 3 or more")
-        _, K, d, rv, tv = cv2.calibrateCamera([obj] * len(views), [corners[cam][v].astype(np.float32) for v in views],
+        _, K, d, rv, tv = cv2.calibrateCamera([X[corners[cam][v][0]].astype(np.float32) for v in views],
+                                              [corners[cam][v][1].astype(np.float32) for v in views],
                                               image_size, None, None, flags=cv2.CALIB_FIX_K3 if fix_k3 else 0)
         intr[cam] = np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], d.ravel()[:5]]
         poses[cam] = {v: (cv2.Rodrigues(r)[0], t.ravel()) for v, r, t in zip(views, rv, tv)}
@@ -210,25 +250,24 @@ def calibrate_stereo_points(corners: dict[str, Sequence[np.ndarray | None]], pat
     for v in active:
         x0 += [log_so3(board0[v][0]), board0[v][1]]
     x0 = np.concatenate(x0)
-    X = board_points(pattern, square)
-    n = len(X)
-    blocks = []  # (camera index, view index, active slot, observed corners)
+    blocks = []  # (camera index, view index, active slot, board points, observed corners)
     for ci, cam in enumerate(CAMERAS):
         for slot, v in enumerate(active):
             if corners[cam][v] is not None:
-                blocks.append((ci, v, slot, np.asarray(corners[cam][v], dtype=float)))
+                ids, uv = corners[cam][v]
+                blocks.append((ci, v, slot, X[ids], uv))
 
     free = np.ones(len(x0), dtype=bool)
     if fix_k3:
         free[[8, 17]] = False
         x0[[8, 17]] = 0.0
-    x, r = _refine(x0, free, blocks, X)
+    x, r = _refine(x0, free, blocks)
     # report
     r = r.reshape(-1, 2)
-    per_block = np.split(r, len(blocks))
+    per_block = np.split(r, np.cumsum([len(b[4]) for b in blocks])[:-1])
     res = {cam: [None] * nviews for cam in CAMERAS}
     view_rms: list[dict[str, float | None]] = [{cam: None for cam in CAMERAS} for _ in range(nviews)]
-    for (ci, v, _, _), rb in zip(blocks, per_block):
+    for (ci, v, *_), rb in zip(blocks, per_block):
         res[CAMERAS[ci]][v] = rb
         view_rms[v][CAMERAS[ci]] = float(np.sqrt(np.mean(np.sum(rb ** 2, axis=1))))
     rms = {}
@@ -261,10 +300,13 @@ def calibrate_stereo_points(corners: dict[str, Sequence[np.ndarray | None]], pat
 
 def calibrate_stereo_board(left: Sequence[np.ndarray], right: Sequence[np.ndarray], pattern: tuple[int, int],
                            square: float, origin: str = "left", fix_k3: bool = True,
-                           progress: Callable[[int, int], None] | None = None) -> StereoBoardCalibration:
+                           progress: Callable[[int, int], None] | None = None,
+                           charuco: tuple[str, float] | None = None) -> StereoBoardCalibration:
     """Calibrate a stereo rig from image pairs (grey or BGR arrays, left[v] with right[v]).
 
     pattern: inner corners (columns, rows), e.g. (9, 6); square: side in metres.
+    charuco: (dictionary name, marker side in metres) for a ChArUco board of that pattern
+    (partial views count); None for a plain chessboard.
     progress(done, total) is called after each image is searched for the board.
     """
     if len(left) != len(right):
@@ -277,9 +319,10 @@ def calibrate_stereo_board(left: Sequence[np.ndarray], right: Sequence[np.ndarra
     total = 2 * len(left)
     corners: dict[str, list] = {"left": [], "right": []}
     done = 0
+    board = charuco_board(pattern, square, charuco[1], charuco[0]) if charuco else None
     for cam, imgs in (("left", left), ("right", right)):
         for im in imgs:
-            corners[cam].append(detect_chessboard(im, pattern))
+            corners[cam].append(detect_charuco(im, board) if board is not None else detect_chessboard(im, pattern))
             done += 1
             if progress:
                 progress(done, total)

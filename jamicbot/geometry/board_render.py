@@ -48,17 +48,34 @@ def render_chessboard(cam: CameraModel, pattern: tuple[int, int], square: float,
                       px_per_square: int = 100, background: int = 128, noise_std: float = 0.0,
                       rng: np.random.Generator | None = None) -> np.ndarray:
     """Grey uint8 image (height, width) of the board seen by cam (board frame = cam's world)."""
+    return render_plane(cam, board_texture(pattern, px_per_square), square / px_per_square, square,
+                        supersample, background, noise_std, rng)
+
+
+def render_charuco(cam: CameraModel, board, square: float, px_per_square: int = 100, **kw) -> np.ndarray:
+    """Grey uint8 image of an OpenCV CharucoBoard (jamicbot.geometry.board.charuco_board), in
+    the same board frame as render_chessboard (first inner corner at the origin)."""
+    cols, rows = board.getChessboardSize()
+    tex = board.generateImage((cols * px_per_square, rows * px_per_square), marginSize=0, borderBits=1)
+    tex = cv2.copyMakeBorder(tex, px_per_square, px_per_square, px_per_square, px_per_square,
+                             cv2.BORDER_CONSTANT, value=255)
+    return render_plane(cam, tex, square / px_per_square, square, **kw)
+
+
+def render_plane(cam: CameraModel, texture: np.ndarray, metres_per_texel: float, square: float,
+                 supersample: int = 4, background: int = 128, noise_std: float = 0.0,
+                 rng: np.random.Generator | None = None) -> np.ndarray:
+    """A planar texture in the board plane z = 0; texel (u, v) centre at board
+    ((u + 0.5) m - 2 square, (v + 0.5) m - 2 square) with m = metres_per_texel."""
     if cam.image_size is None:
-        raise ValueError("render_chessboard needs a camera with image_size")
+        raise ValueError("rendering needs a camera with image_size")
     w, h = cam.image_size
     s = supersample
-    tex = board_texture(pattern, px_per_square)
-    # texture px -> board metres
-    A = np.array([[square / px_per_square, 0, (0.5 / px_per_square - 2) * square],
-                  [0, square / px_per_square, (0.5 / px_per_square - 2) * square], [0, 0, 1.0]])
+    m = metres_per_texel
+    A = np.array([[m, 0, 0.5 * m - 2 * square], [0, m, 0.5 * m - 2 * square], [0, 0, 1.0]])
     Ks = np.array([[s, 0, (s - 1) / 2], [0, s, (s - 1) / 2], [0, 0, 1.0]]) @ cam.K
     Hm = Ks @ np.column_stack([cam.R[:, 0], cam.R[:, 1], cam.t]) @ A
-    big = cv2.warpPerspective(tex, Hm, (w * s, h * s), flags=cv2.INTER_LINEAR,
+    big = cv2.warpPerspective(texture, Hm, (w * s, h * s), flags=cv2.INTER_LINEAR,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=background)
     ideal = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
     if cam._has_dist:
