@@ -183,8 +183,13 @@ def _distinct_points(o: _Obs) -> np.ndarray:
 
 # --- linear solutions ------------------------------------------------------------------------------
 
-def _linear12(o: _Obs) -> tuple[np.ndarray, np.ndarray]:
-    """The paper's non-stereo system A_i (r0 + R0 a_i) = b_i in the 12 unknowns (r0, R0)."""
+def _linear12(o: _Obs, complete: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's non-stereo system A_i (r0 + R0 a_i) = b_i in the 12 unknowns (r0, R0).
+
+    With complete=True a system that lacks exactly one direction (e.g. three marks on each of
+    two parallel faces, one face per camera) is solved on its other eleven and the missing
+    direction chosen so that R0 is nearest to orthonormal (min ||R0^T R0 - I||, a quartic);
+    the published method (complete=False) refuses it."""
     if len(o.uv) < 6:
         raise PoseError(f"the 12-unknown linear system needs 6 or more observations, got {len(o.uv)}")
     if not _non_coplanar(_distinct_points(o)):
@@ -206,12 +211,32 @@ def _linear12(o: _Obs) -> tuple[np.ndarray, np.ndarray]:
     if np.any(scale == 0):
         raise PoseError("the 12-unknown linear system is singular (a degenerate view)")
     As = A / scale
-    sv = np.linalg.svd(As, compute_uv=False)
-    if sv[-1] <= 0 or (sv[0] / sv[-1]) ** 2 > COND_MAX:
-        raise PoseError(f"the 12-unknown linear system is ill-conditioned (condition {(sv[0] / max(sv[-1], 1e-300)) ** 2:.1e} "
-                        f"> {COND_MAX:.0e}); marks nearly coplanar or a degenerate view")
-    x = np.linalg.lstsq(As, b, rcond=None)[0] / scale
+    U, sv, Vt = np.linalg.svd(As, full_matrices=False)
+    cond = (sv[0] / max(sv[-1], 1e-300)) ** 2
+    if cond <= COND_MAX:
+        x = (Vt.T @ ((U.T @ b) / sv)) / scale
+    elif complete and (sv[0] / sv[-2]) ** 2 <= COND_MAX:
+        xp = (Vt[:-1].T @ ((U[:, :-1].T @ b) / sv[:-1])) / scale
+        xn = Vt[-1] / scale
+        x = xp + _orthonormal_completion(xp[3:].reshape(3, 3), xn[3:].reshape(3, 3)) * xn
+    else:
+        raise PoseError(f"the 12-unknown linear system is ill-conditioned (condition {cond:.1e} > {COND_MAX:.0e}); "
+                        "marks nearly coplanar, on two parallel faces, or a degenerate view")
     return x[3:].reshape(3, 3), x[:3]
+
+
+def _orthonormal_completion(Mp: np.ndarray, Mn: np.ndarray) -> float:
+    """c minimising ||(Mp + c Mn)^T (Mp + c Mn) - I||_F^2 (real roots of the cubic derivative)."""
+    A0 = Mp.T @ Mp - np.eye(3)
+    A1 = Mp.T @ Mn + Mn.T @ Mp
+    A2 = Mn.T @ Mn
+    dot = lambda X, Y: float(np.sum(X * Y))  # noqa: E731
+    a4, a3, a2, a1 = dot(A2, A2), 2 * dot(A1, A2), dot(A1, A1) + 2 * dot(A0, A2), 2 * dot(A0, A1)
+    a0 = dot(A0, A0)
+    roots = np.roots([4 * a4, 3 * a3, 2 * a2, a1])
+    real = roots[np.abs(roots.imag) <= 1e-9 * max(1.0, float(np.abs(roots).max()))].real
+    f = lambda c: (((a4 * c + a3) * c + a2) * c + a1) * c + a0  # noqa: E731
+    return float(min(real, key=f)) if len(real) else 0.0
 
 
 def _stereo_points(o: _Obs, method: str) -> tuple[list[str], np.ndarray]:
@@ -459,7 +484,7 @@ def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarra
         return _finish(ob, StackedCameras(ob.cams, ob.cam), R, t, None, method, pixel_sigma)
     if method in ("nonstereo", "nonstereo-linear"):
         ob = o.subset(_one_camera_per_mark(o))
-        M, t = _linear12(ob)
+        M, t = _linear12(ob, complete=method == "nonstereo")
         R = nearest_rotation(M)
         sc = StackedCameras(ob.cams, ob.cam)
         if method == "nonstereo-linear":
@@ -509,7 +534,7 @@ def _joint_starts(o: _Obs, marks, prior: Pose | None, errors: list[str]):
         raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
     if len(o.uv) >= 6 and _non_coplanar(pts):
         try:
-            M, t = _linear12(o)
+            M, t = _linear12(o, complete=True)
             yield nearest_rotation(M), t, "linear"
         except PoseError as e:
             errors.append(str(e))
@@ -553,8 +578,9 @@ def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.nd
                       observations: Sequence[Observation], prior: Pose | None = None) -> dict[str, bool]:
     """Which methods could run on these observations: mark counts and base-frame geometry,
     and for the non-stereo methods (and the joint method's linear start) the condition of the
-    12-unknown linear system, which is singular for some layouts (e.g. three marks on each of
-    two parallel faces, one face per camera). About 0.1 ms; a degenerate view can still make
+    12-unknown linear system, which is singular for some layouts (three marks on each of two
+    parallel faces, one face per camera: nonstereo-linear cannot run, nonstereo and joint
+    complete the missing direction). About 0.1 ms; a degenerate view can still make
     estimate_pose raise."""
     try:
         o = _Obs(cams, marks, observations)
@@ -564,15 +590,18 @@ def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.nd
     stereo = len(smarks) >= 3 and _non_collinear(np.array([marks[m] for m in smarks], dtype=float))
     pts = _distinct_points(o) if len(o.uv) else np.zeros((0, 3))
 
-    def linear_ok(sub: _Obs) -> bool:
+    def linear_ok(sub: _Obs, complete: bool) -> bool:
         try:
-            _linear12(sub)
+            _linear12(sub, complete)
             return True
         except PoseError:
             return False
 
-    nonstereo = len(pts) >= 6 and _non_coplanar(pts) and linear_ok(o.subset(_one_camera_per_mark(o)))
+    shape_ok = len(pts) >= 6 and _non_coplanar(pts)
+    one = o.subset(_one_camera_per_mark(o)) if shape_ok else None
+    nonstereo = shape_ok and linear_ok(one, True)
+    nonstereo_lin = nonstereo and linear_ok(one, False)
     joint = len(pts) >= 3 and _non_collinear(pts) and (
-        prior is not None or stereo or nonstereo or (len(o.uv) >= 6 and _non_coplanar(pts) and linear_ok(o)))
+        prior is not None or stereo or nonstereo or (len(o.uv) >= 6 and shape_ok and linear_ok(o, True)))
     return {"joint": joint, "stereo": stereo, "nonstereo": nonstereo,
-            "stereo-linear": stereo, "nonstereo-linear": nonstereo}
+            "stereo-linear": stereo, "nonstereo-linear": nonstereo_lin}
