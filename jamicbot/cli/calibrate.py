@@ -90,7 +90,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 class Progress:
-    """A one-line progress bar on stderr (drawn only on a terminal unless forced)."""
+    """A one-line progress bar on stderr, redrawn in place with a carriage return."""
 
     def __init__(self, label: str, stream=None, width: int = 30):
         self.label, self.stream, self.width = label, stream or sys.stderr, width

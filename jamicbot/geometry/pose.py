@@ -285,6 +285,10 @@ def _stereo_linear(a: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray
 # --- Gauss-Newton ---------------------------------------------------------------------------------
 
 _EYE2 = np.eye(2)
+# -[v]x as a flat 3x3: entries (0,1)=v2 (0,2)=-v1 (1,0)=-v2 (1,2)=v0 (2,0)=v1 (2,1)=-v0
+_SKEW_DST = np.array([1, 2, 3, 5, 6, 7])
+_SKEW_SRC = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
 
 
 class _Eval:
@@ -296,13 +300,10 @@ class _Eval:
     def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
         Ra = o.a @ R.T
         n = len(Ra)
-        # dXw/d(t, w) = [I | -[Ra]x]; camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6)
-        S = np.zeros((n, 3, 3))
-        S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = Ra[:, 2], -Ra[:, 1], Ra[:, 0]
-        S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = -Ra[:, 2], Ra[:, 1], -Ra[:, 0]
-        G = np.empty((n, 3, 6))
-        G[:, :, :3] = sc.R
-        G[:, :, 3:] = np.matmul(sc.R, S)  # Rc @ (-[Ra]x)
+        # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
+        S = np.zeros((n, 9))
+        S[:, _SKEW_DST] = Ra[:, _SKEW_SRC] * _SKEW_SIGN
+        S = S.reshape(n, 3, 3)
         if sc.has_rational or sc.has_skew:
             pr, self.z, D = sc.project(Ra + t, jacobian=True)
             self.r = pr - o.uv
@@ -311,27 +312,36 @@ class _Eval:
             J[:, :, 3:] = np.matmul(D, S)
             self.J = J
         else:
+            # camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6); the Rc half is fixed per frame
+            G = sc.G
+            G[:, :, 3:] = np.matmul(sc.R, S)
             self._fused(o, sc, Ra + t, G)
         self._weights(huber_px)
 
     def _weights(self, huber_px: float | None) -> None:
+        """Cost and Huber weights (w None: all weights 1)."""
         r = self.r
-        n = len(r)
-        e2 = (r * r).sum(axis=1)
+        rf = r.reshape(-1)
+        cost = float(rf @ rf)
+        self.w = None
         if self.z.min() <= 0:
-            self.cost, self.w = np.inf, np.ones(n)
-        elif huber_px is None or e2.max() <= huber_px * huber_px:
-            self.cost, self.w = float(e2.sum()), np.ones(n)
-        else:
-            e = np.sqrt(e2)
-            big = e > huber_px
-            self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
-            self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
+            self.cost = np.inf
+            return
+        self.cost = cost
+        if huber_px is None or cost <= huber_px * huber_px:
+            return  # no single residual can exceed the Huber scale
+        e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+        if e2.max() <= huber_px * huber_px:
+            return
+        e = np.sqrt(e2)
+        big = e > huber_px
+        self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
+        self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
 
     def _fused(self, o: "_Obs", sc: StackedCameras, Xw: np.ndarray, G: np.ndarray) -> None:
         """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion, in
-        vector form over (x, y): radial xy * rad, tangential 2 s xy + q r2 with q = (p2, p1),
-        s = q . xy; d(tangential)/d(xy) = 2 (xy q^T + q xy^T) + 2 s I."""
+        vector form over (x, y): xy_d = xy (rad + 2 s) + q r2 with q = (p2, p1), s = q . xy;
+        d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2."""
         Xc = np.matmul(sc.R, Xw[:, :, None])[:, :, 0] + sc.t
         self.z = z = Xc[:, 2]
         iz = 1.0 / z
@@ -342,19 +352,16 @@ class _Eval:
         if sc.has_dist:
             r2 = (xy * xy).sum(axis=1)
             rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
-            drad2 = 2.0 * sc.k1 + r2 * (sc.k2x4 + sc.k3x6 * r2)  # 2 d rad / d r2
-            xyd = xy * rad[:, None]
-            Jd = drad2[:, None, None] * (xy[:, :, None] * xy[:, None, :])
-            Jd[:, 0, 0] += rad
-            Jd[:, 1, 1] += rad
+            drad2 = sc.k1x2 + r2 * (sc.k2x4 + sc.k3x6 * r2)
             if sc.has_tangential:
-                q = sc.q
-                s2 = 2.0 * (xy * q).sum(axis=1)
-                xyd += s2[:, None] * xy + q * r2[:, None]
-                xq = xy[:, :, None] * q[:, None, :]
-                Jd += 2.0 * (xq + xq.transpose(0, 2, 1))
-                Jd[:, 0, 0] += s2
-                Jd[:, 1, 1] += s2
+                d = rad + 2.0 * (xy * sc.q).sum(axis=1)
+                xyd = xy * d[:, None] + sc.q * r2[:, None]
+                Jd = xy[:, :, None] * (drad2[:, None] * xy + sc.q2)[:, None, :] + sc.q2[:, :, None] * xy[:, None, :]
+            else:
+                d = rad
+                xyd = xy * d[:, None]
+                Jd = xy[:, :, None] * (drad2[:, None] * xy)[:, None, :]
+            Jd.reshape(-1, 4)[:, ::3] += d[:, None]
             P = np.matmul(Jd, P)
         else:
             xyd = xy
@@ -372,8 +379,9 @@ class _Eval:
         return ev
 
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted normal equations: H = J^T W J (6,6), g = J^T W r (6,)."""
         Jf = self.J.reshape(-1, 6)
-        Jw = Jf * np.repeat(self.w, 2)[:, None]
+        Jw = Jf if self.w is None else Jf * np.repeat(self.w, 2)[:, None]
         return Jw.T @ Jf, Jw.T @ self.r.reshape(-1)
 
 
@@ -397,8 +405,10 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
     H, g = ev.normal()
     while it < max_iter:
         it += 1
+        Hd = H.copy()
+        Hd.flat[::7] *= 1.0 + lam
         try:
-            step = np.linalg.solve(H + np.diag(lam * np.diag(H)), -g)
+            step = np.linalg.solve(Hd, -g)
         except np.linalg.LinAlgError:
             raise PoseError("singular normal matrix (degenerate geometry)") from None
         m2 = float(step @ H @ step)
@@ -449,7 +459,7 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
     if pixel_sigma is not None:
         s2 = float(pixel_sigma) ** 2
     elif dof > 0:
-        s2 = float(ev.w @ e2) / dof
+        s2 = float(e2.sum() if ev.w is None else ev.w @ e2) / dof
     else:
         s2 = 1.0
     return Pose(R=R, t=t, rms_px=math.sqrt(float(e2.sum()) / len(e2)), cov=(s2 * (V / w) @ V.T) / dd, method=method,

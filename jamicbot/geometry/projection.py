@@ -18,7 +18,7 @@ class StackedCameras:
     """Camera parameters gathered per observation row: index (M,) into cams."""
 
     __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "f", "q", "k2x4", "k3x6", "has_dist", "has_tangential", "has_rational", "has_skew")
+                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "has_dist", "has_tangential", "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
         F = np.array([c._flat for c in cams])[np.asarray(index, dtype=int)]
@@ -29,7 +29,11 @@ class StackedCameras:
         self.k456 = F[:, 22:25]
         self.f = F[:, 12:14]  # (fx, fy)
         self.q = F[:, 20:18:-1]  # (p2, p1)
-        self.k2x4, self.k3x6 = 4.0 * self.k2, 6.0 * self.k3
+        self.q2 = 2.0 * self.q
+        self.k1x2, self.k2x4, self.k3x6 = 2.0 * self.k1, 4.0 * self.k2, 6.0 * self.k3
+        # buffer for [Rc | Rc S] of the pose Jacobian (pose.py); the Rc half is fixed
+        self.G = np.empty((len(F), 3, 6))
+        self.G[:, :, :3] = self.R
         used = [cams[i] for i in set(np.asarray(index, dtype=int).tolist())]
         self.has_dist, self.has_tangential, self.has_rational, self.has_skew = (
             any(c._kinds[k] for c in used) for k in range(4))
