@@ -67,7 +67,7 @@ def undistort_normalized(xyd: np.ndarray, dist: np.ndarray, iterations: int = 20
         step = np.stack([J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1],
                          J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]], axis=1) / det[:, None]
         xy -= step
-        if np.max(np.abs(step)) < 1e-15:
+        if np.max(np.abs(step)) < 1e-13:  # normalised units: ~1e-10 px
             break
     return xy
 

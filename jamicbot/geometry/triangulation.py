@@ -89,28 +89,25 @@ def _linear(cams, ideal: np.ndarray, seen: np.ndarray) -> np.ndarray:
 
 
 def _refine(cams, uv: np.ndarray, seen: np.ndarray, X0: np.ndarray, iterations: int) -> np.ndarray:
+    """Gauss-Newton per point on the reprojection error over the cameras that see it."""
     m, N, _ = uv.shape
-    cam_idx = np.repeat(np.arange(m), N)  # row r = j * N + n
-    pt_idx = np.tile(np.arange(N), m)
-    mask = seen.reshape(-1)
-    sc = StackedCameras(cams, cam_idx[mask])
-    obs = uv.reshape(-1, 2)[mask]
-    pts = pt_idx[mask]
+    sc = StackedCameras(cams, np.repeat(np.arange(m), N))  # row j * N + n
+    obs = np.where(seen[:, :, None], uv, 0.0).reshape(-1, 2)
+    w = seen.reshape(-1).astype(float)
     X = X0.copy()
 
     def cost_of(Xp):
-        pr, _ = sc.project(Xp[pts])
-        r = pr - obs
-        return np.bincount(pts, weights=np.einsum("ij,ij->i", r, r), minlength=N)
+        pr, _ = sc.project(np.tile(Xp, (m, 1)))
+        r = (pr - obs) * w[:, None]
+        return (r * r).sum(axis=1).reshape(m, N).sum(axis=0)
 
     cost = cost_of(X)
     for _ in range(iterations):
-        pr, z, J = sc.project(X[pts], jacobian=True)
-        r = pr - obs
-        JtJ = np.zeros((N, 3, 3))
-        Jtr = np.zeros((N, 3))
-        np.add.at(JtJ, pts, np.einsum("mki,mkj->mij", J, J))
-        np.add.at(Jtr, pts, np.einsum("mki,mk->mi", J, r))
+        pr, _, J = sc.project(np.tile(X, (m, 1)), jacobian=True)
+        r = (pr - obs) * w[:, None]
+        J = J * w[:, None, None]
+        JtJ = np.matmul(J.transpose(0, 2, 1), J).reshape(m, N, 3, 3).sum(axis=0)
+        Jtr = np.matmul(J.transpose(0, 2, 1), r[:, :, None])[:, :, 0].reshape(m, N, 3).sum(axis=0)
         try:
             step = np.linalg.solve(JtJ, Jtr[:, :, None])[:, :, 0]
         except np.linalg.LinAlgError:
