@@ -7,9 +7,11 @@ Methods (``estimate_pose(..., method=...)``):
 
 - ``stereo``: marks seen by two or more cameras are triangulated (reprojection-optimal), then
   R, t by the rotation-constrained least-squares fit (Kabsch, no scale); >= 3 non-collinear marks.
-- ``nonstereo``: the paper's arrangement, each mark used in one camera only; the paper's
-  12-unknown linear system as a start, then Gauss-Newton on the reprojection error with R on
-  SO(3); >= 6 marks, not coplanar in the base frame.
+- ``nonstereo``: the paper's arrangement, each mark used in one camera only (a mark seen by
+  several goes to the camera with fewer marks); the paper's 12-unknown linear system as a
+  start (when it lacks exactly one direction, as for three marks on each of two parallel
+  faces, that direction is chosen by the rotation constraint), then Gauss-Newton on the
+  reprojection error with R on SO(3); >= 6 marks, not coplanar in the base frame.
 - ``joint`` (default): every observation of every mark in every camera; starts tried in turn:
   the prior, the 12-unknown linear system over all observations, the stereo fit; from each,
   Levenberg-Marquardt on the reprojection error with rotation-vector increments and a Huber
@@ -67,7 +69,14 @@ class Observation:
 
 @dataclass
 class Pose:
-    """Base pose: X_world = R @ a + t. cov order: translation (m), rotation vector (rad, world)."""
+    """Base pose: X_world = R @ a + t (R (3,3), t (3,) m).
+
+    rms_px: sqrt(mean |residual|^2) over the used observations (2-D error per observation);
+    cov (6,6): translation (m) then rotation vector (rad, world frame), see the module
+    docstring; used: (camera, mark) pairs in residual order; residuals (len(used), 2):
+    projected minus observed, px; rejected: pairs dropped as gross outliers; iterations: LM
+    iterations spent.
+    """
 
     R: np.ndarray
     t: np.ndarray
@@ -75,7 +84,7 @@ class Pose:
     cov: np.ndarray
     method: str
     used: list[tuple[str, str]]
-    residuals: np.ndarray  # (len(used), 2) projected minus observed, px
+    residuals: np.ndarray
     rejected: list[tuple[str, str]] = field(default_factory=list)
     iterations: int = 0
 
