@@ -128,7 +128,7 @@ def main() -> None:
     print(f"  the same in the paper's arrangement on adjacent faces: "
           f"{adj[(0.3, 'nonstereo-linear')][2] / adj[(0.3, 'joint')][2]:.1f}x lower -> "
           f"{'met' if adj[(0.3, 'nonstereo-linear')][2] >= 2 * adj[(0.3, 'joint')][2] else 'NOT met'}; "
-          f"on parallel faces nonstereo-linear cannot run at all (singular), joint and nonstereo can")
+          f"on parallel faces the published system is singular (refused, or noise-dominated), joint and nonstereo are at the bound")
     print(f"  joint solve median: {t_prior:.3f} ms wall ({c_prior:.3f} ms thread CPU) warm (prior), "
           f"{t_cold:.3f} ms wall cold -> {'met' if min(t_prior, c_prior) < 0.3 else 'NOT met'} (target 0.3 ms, warm start)")
     assert set(METHODS) <= {r.split('+')[0] for r in ROWS}
