@@ -131,7 +131,7 @@ def _block_residual(x: np.ndarray, ci: int, slot: int, X: np.ndarray, uv: np.nda
 
 
 def _refine(x0: np.ndarray, free: np.ndarray, blocks: list, max_iter: int = 50):
-    """Levenberg-Marquardt over all parameters; the Jacobian by forward differences, block by
+    """Levenberg-Marquardt over all parameters; the Jacobian by central differences, block by
     block (a view's pose only touches that view's corners, a camera's intrinsics only its own)."""
     starts = np.concatenate([[0], np.cumsum([2 * len(b[4]) for b in blocks])])
 
@@ -151,10 +151,11 @@ def _refine(x0: np.ndarray, free: np.ndarray, blocks: list, max_iter: int = 50):
         for b, ((ci, _, slot, Xb, uv), dep) in enumerate(zip(blocks, deps)):
             a, e = starts[b], starts[b + 1]
             for i in dep:
-                h = 1e-7 * max(1.0, abs(x[i]))
-                xp = x.copy()
+                h = 1e-6 * max(1.0, abs(x[i]))
+                xp, xm = x.copy(), x.copy()
                 xp[i] += h
-                J[a:e, cols[i]] = (_block_residual(xp, ci, slot, Xb, uv) - r[a:e]) / h
+                xm[i] -= h
+                J[a:e, cols[i]] = (_block_residual(xp, ci, slot, Xb, uv) - _block_residual(xm, ci, slot, Xb, uv)) / (2 * h)
         return J
 
     x = x0.copy()

@@ -103,9 +103,9 @@ def main() -> None:
     R_ours = ours["right"].R @ ours["left"].R.T
     T_ours = ours["right"].t - R_ours @ ours["left"].t
     ours_rms_all = res.rms_total_px
-    print(f"\nreprojection RMS over all {len(both)}+ views (px): jamicbot {ours_rms_all:.6f} "
+    print(f"\nreprojection RMS over all corners of all views (px): jamicbot {ours_rms_all:.8f} "
           f"(left {res.rms_px['left']:.4f}, right {res.rms_px['right']:.4f}); "
-          f"OpenCV stereoCalibrate {s_rms:.6f} (calibrateCamera alone: left {cv['left'][0]:.4f}, right {cv['right'][0]:.4f})")
+          f"OpenCV stereoCalibrate {s_rms:.8f} (calibrateCamera alone: left {cv['left'][0]:.4f}, right {cv['right'][0]:.4f})")
     print(f"time: jamicbot {t_ours:.2f} s, OpenCV {t_cv:.2f} s")
     print(f"\n{'parameter error':28s} {'jamicbot':>12s} {'OpenCV':>12s}")
     for n, K, d in (("left", K1, d1), ("right", K2, d2)):
@@ -141,10 +141,10 @@ def main() -> None:
         e = square_errors(Xs)
         summary[name] = np.sqrt(np.mean(e ** 2))
         print(f"  {name:60s} {summary[name] * 1e3:8.4f} {np.mean(e) * 1e3:+8.4f}")
-    ok_rms = ours_rms_all <= s_rms * 1.0001
+    ok_rms = ours_rms_all <= s_rms * (1 + 1e-6)
     ok_tri = summary[rows[0][0]] <= summary[rows[3][0]]
     print("\ntargets:")
-    print(f"  board calibration RMS no worse than OpenCV stereoCalibrate: {ours_rms_all:.6f} vs {s_rms:.6f} px -> "
+    print(f"  board calibration RMS no worse than OpenCV stereoCalibrate: {ours_rms_all:.8f} vs {s_rms:.8f} px -> "
           f"{'met' if ok_rms else 'NOT met'}")
     print(f"  triangulated squares at least as accurate as OpenCV's pipeline: {summary[rows[0][0]] * 1e3:.5f} vs "
           f"{summary[rows[3][0]] * 1e3:.5f} mm RMS -> {'met' if ok_tri else 'NOT met'}")
