@@ -7,21 +7,27 @@ Methods (``estimate_pose(..., method=...)``):
 
 - ``stereo``: marks seen by two or more cameras are triangulated (reprojection-optimal), then
   R, t by the rotation-constrained least-squares fit (Kabsch, no scale); >= 3 non-collinear marks.
-- ``nonstereo``: the paper's arrangement, each mark used in one camera only; the paper's
-  12-unknown linear system as a start, then Gauss-Newton on the reprojection error with R on
-  SO(3); >= 6 marks, not coplanar in the base frame.
-- ``joint`` (default): every observation of every mark in every camera; start from the prior,
-  else the 12-unknown linear system over all observations, else the stereo fit; then
-  Levenberg-Marquardt on the reprojection error with rotation-vector increments, a Huber loss
-  (scale ``huber_px``) and rejection of gross outliers (residual above
-  max(``reject_px``, 6 sigma_hat)); works with three marks in all when a prior is given.
+- ``nonstereo``: the paper's arrangement, each mark used in one camera only (a mark seen by
+  several goes to the camera with fewer marks); the paper's 12-unknown linear system as a
+  start (when it lacks exactly one direction, as for three marks on each of two parallel
+  faces, that direction is chosen by the rotation constraint), then Gauss-Newton on the
+  reprojection error with R on SO(3); >= 6 marks, not coplanar in the base frame.
+- ``joint`` (default): every observation of every mark in every camera; starts tried in turn:
+  the prior, the 12-unknown linear system over all observations, the stereo fit; from each,
+  Levenberg-Marquardt on the reprojection error with rotation-vector increments and a Huber
+  loss (scale ``huber_px``), then rejection of gross outliers one at a time (residual above
+  max(``reject_px``, 6 sigma_hat), at most a third of them, keeping six). A start is accepted
+  when the solve converged and every kept residual is within that threshold (and the RMS
+  within ``max_rms_px``); works with three marks in all when a prior is given.
 - ``stereo-linear`` / ``nonstereo-linear``: the paper's linear solutions as published
   (PAPER.md; linear triangulation, R0 = [dp..][da..]^-1, or the 12-unknown system), then the
   nearest rotation by SVD. Baselines.
 
 Ill-conditioning: a linear system or a Gauss-Newton normal matrix whose Jacobi-scaled
 condition number exceeds ``COND_MAX`` = 1e8 (coplanar marks where depth is needed, collinear
-marks, a degenerate view), too few marks, or a used mark behind a camera raise PoseError.
+marks, a degenerate view, three marks on each of two parallel faces for the 12-unknown
+system), too few marks, a used mark behind a camera, or a refinement that does not converge
+to a consistent solution raise PoseError.
 
 Covariance: ``Pose.cov`` (6x6) is sigma^2 (J^T W J)^-1 of the reprojection residuals of the
 used observations at the returned pose, parameter order (t_x, t_y, t_z, w_x, w_y, w_z):
@@ -33,6 +39,7 @@ observations carry (a lower bound on their actual error).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -62,7 +69,14 @@ class Observation:
 
 @dataclass
 class Pose:
-    """Base pose: X_world = R @ a + t. cov order: translation (m), rotation vector (rad, world)."""
+    """Base pose: X_world = R @ a + t (R (3,3), t (3,) m).
+
+    rms_px: sqrt(mean |residual|^2) over the used observations (2-D error per observation);
+    cov (6,6): translation (m) then rotation vector (rad, world frame), see the module
+    docstring; used: (camera, mark) pairs in residual order; residuals (len(used), 2):
+    projected minus observed, px; rejected: pairs dropped as gross outliers; iterations: LM
+    iterations spent.
+    """
 
     R: np.ndarray
     t: np.ndarray
@@ -70,7 +84,7 @@ class Pose:
     cov: np.ndarray
     method: str
     used: list[tuple[str, str]]
-    residuals: np.ndarray  # (len(used), 2) projected minus observed, px
+    residuals: np.ndarray
     rejected: list[tuple[str, str]] = field(default_factory=list)
     iterations: int = 0
 
@@ -105,8 +119,7 @@ class _Obs:
 
     def _offsets(self) -> None:
         c = np.array([[cam.K[0, 2], cam.K[1, 2]] for cam in self.cams]).reshape(-1, 2)[self.cam]
-        self.du = c[:, 0] - self.uv[:, 0]
-        self.dv = c[:, 1] - self.uv[:, 1]
+        self.off = c - self.uv  # (cx - u, cy - v)
 
     def subset(self, rows) -> "_Obs":
         o = object.__new__(_Obs)
@@ -118,7 +131,8 @@ class _Obs:
         return o
 
     def pairs(self) -> list[tuple[str, str]]:
-        return [(self.cam_names[c], m) for c, m in zip(self.cam, self.mark)]
+        names = self.cam_names
+        return [(names[c], m) for c, m in zip(self.cam.tolist(), self.mark)]
 
     def ideal(self) -> np.ndarray:
         out = self.uv.copy()
@@ -146,14 +160,6 @@ def _non_collinear(pts: np.ndarray) -> bool:
 
 def _non_coplanar(pts: np.ndarray) -> bool:
     return len(pts) >= 4 and _scatter_sv(pts)[2] ** 2 > 1.0 / COND_MAX
-
-
-def _scaled_cond(H: np.ndarray) -> float:
-    d = np.sqrt(np.abs(np.diag(H)))
-    if np.any(d == 0):
-        return np.inf
-    ev = np.linalg.eigvalsh(H / np.outer(d, d))
-    return np.inf if ev[0] <= 0 else float(ev[-1] / ev[0])
 
 
 # --- observation selection -----------------------------------------------------------------------
@@ -186,8 +192,13 @@ def _distinct_points(o: _Obs) -> np.ndarray:
 
 # --- linear solutions ------------------------------------------------------------------------------
 
-def _linear12(o: _Obs) -> tuple[np.ndarray, np.ndarray]:
-    """The paper's non-stereo system A_i (r0 + R0 a_i) = b_i in the 12 unknowns (r0, R0)."""
+def _linear12(o: _Obs, complete: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's non-stereo system A_i (r0 + R0 a_i) = b_i in the 12 unknowns (r0, R0).
+
+    With complete=True a system that lacks exactly one direction (e.g. three marks on each of
+    two parallel faces, one face per camera) is solved on its other eleven and the missing
+    direction chosen so that R0 is nearest to orthonormal (min ||R0^T R0 - I||, a quartic);
+    the published method (complete=False) refuses it."""
     if len(o.uv) < 6:
         raise PoseError(f"the 12-unknown linear system needs 6 or more observations, got {len(o.uv)}")
     if not _non_coplanar(_distinct_points(o)):
@@ -209,12 +220,32 @@ def _linear12(o: _Obs) -> tuple[np.ndarray, np.ndarray]:
     if np.any(scale == 0):
         raise PoseError("the 12-unknown linear system is singular (a degenerate view)")
     As = A / scale
-    sv = np.linalg.svd(As, compute_uv=False)
-    if sv[-1] <= 0 or (sv[0] / sv[-1]) ** 2 > COND_MAX:
-        raise PoseError(f"the 12-unknown linear system is ill-conditioned (condition {(sv[0] / max(sv[-1], 1e-300)) ** 2:.1e} "
-                        f"> {COND_MAX:.0e}); marks nearly coplanar or a degenerate view")
-    x = np.linalg.lstsq(As, b, rcond=None)[0] / scale
+    U, sv, Vt = np.linalg.svd(As, full_matrices=False)
+    cond = (sv[0] / max(sv[-1], 1e-300)) ** 2
+    if cond <= COND_MAX:
+        x = (Vt.T @ ((U.T @ b) / sv)) / scale
+    elif complete and (sv[0] / sv[-2]) ** 2 <= COND_MAX:
+        xp = (Vt[:-1].T @ ((U[:, :-1].T @ b) / sv[:-1])) / scale
+        xn = Vt[-1] / scale
+        x = xp + _orthonormal_completion(xp[3:].reshape(3, 3), xn[3:].reshape(3, 3)) * xn
+    else:
+        raise PoseError(f"the 12-unknown linear system is ill-conditioned (condition {cond:.1e} > {COND_MAX:.0e}); "
+                        "marks nearly coplanar, on two parallel faces, or a degenerate view")
     return x[3:].reshape(3, 3), x[:3]
+
+
+def _orthonormal_completion(Mp: np.ndarray, Mn: np.ndarray) -> float:
+    """c minimising ||(Mp + c Mn)^T (Mp + c Mn) - I||_F^2 (real roots of the cubic derivative)."""
+    A0 = Mp.T @ Mp - np.eye(3)
+    A1 = Mp.T @ Mn + Mn.T @ Mp
+    A2 = Mn.T @ Mn
+    dot = lambda X, Y: float(np.sum(X * Y))  # noqa: E731
+    a4, a3, a2, a1 = dot(A2, A2), 2 * dot(A1, A2), dot(A1, A1) + 2 * dot(A0, A2), 2 * dot(A0, A1)
+    a0 = dot(A0, A0)
+    roots = np.roots([4 * a4, 3 * a3, 2 * a2, a1])
+    real = roots[np.abs(roots.imag) <= 1e-9 * max(1.0, float(np.abs(roots).max()))].real
+    f = lambda c: (((a4 * c + a3) * c + a2) * c + a1) * c + a0  # noqa: E731
+    return float(min(real, key=f)) if len(real) else 0.0
 
 
 def _stereo_points(o: _Obs, method: str) -> tuple[list[str], np.ndarray]:
@@ -262,29 +293,26 @@ def _stereo_linear(a: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 # --- Gauss-Newton ---------------------------------------------------------------------------------
 
+_EYE2 = np.eye(2)
+# -[v]x as a flat 3x3: entries (0,1)=v2 (0,2)=-v1 (1,0)=-v2 (1,2)=v0 (2,0)=v1 (2,1)=-v0
+_SKEW_DST = np.array([1, 2, 3, 5, 6, 7])
+_SKEW_SRC = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+
+
 class _Eval:
     """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights at a
     pose; the Jacobian columns are d(uv)/d(t) and d(uv)/d(w) for R <- exp([w]x) R."""
 
     __slots__ = ("r", "z", "J", "w", "cost")
 
-    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
-                 jacobian_from: "_Eval | None" = None):
+    def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
         Ra = o.a @ R.T
         n = len(Ra)
-        if jacobian_from is not None:  # residuals only; keep the Jacobian of a nearby pose
-            pr, self.z = sc.project(Ra + t)
-            self.r = pr - o.uv
-            self.J = jacobian_from.J
-            self._weights(huber_px)
-            return
-        # dXw/d(t, w) = [I | -[Ra]x]; camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6)
-        S = np.zeros((n, 3, 3))
-        S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = Ra[:, 2], -Ra[:, 1], Ra[:, 0]
-        S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = -Ra[:, 2], Ra[:, 1], -Ra[:, 0]
-        G = np.empty((n, 3, 6))
-        G[:, :, :3] = sc.R
-        G[:, :, 3:] = np.matmul(sc.R, S)  # Rc @ (-[Ra]x)
+        # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
+        S = np.zeros((n, 9))
+        S[:, _SKEW_DST] = Ra[:, _SKEW_SRC] * _SKEW_SIGN
+        S = S.reshape(n, 3, 3)
         if sc.has_rational or sc.has_skew:
             pr, self.z, D = sc.project(Ra + t, jacobian=True)
             self.r = pr - o.uv
@@ -293,117 +321,125 @@ class _Eval:
             J[:, :, 3:] = np.matmul(D, S)
             self.J = J
         else:
+            # camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6); the Rc half is fixed per frame
+            G = sc.G
+            G[:, :, 3:] = np.matmul(sc.R, S)
             self._fused(o, sc, Ra + t, G)
         self._weights(huber_px)
 
     def _weights(self, huber_px: float | None) -> None:
+        """Cost and Huber weights (w None: all weights 1)."""
         r = self.r
-        n = len(r)
+        rf = r.reshape(-1)
+        cost = float(rf @ rf)
+        self.w = None
+        if self.z.min() <= 0:
+            self.cost = np.inf
+            return
+        self.cost = cost
+        if huber_px is None or cost <= huber_px * huber_px:
+            return  # no single residual can exceed the Huber scale
         e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
-        if (self.z <= 0).any():
-            self.cost, self.w = np.inf, np.ones(n)
-        elif huber_px is None or e2.max() <= huber_px * huber_px:
-            self.cost, self.w = float(e2.sum()), np.ones(n)
-        else:
-            e = np.sqrt(e2)
-            big = e > huber_px
-            self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
-            self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
+        if e2.max() <= huber_px * huber_px:
+            return
+        e = np.sqrt(e2)
+        big = e > huber_px
+        self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
+        self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
 
     def _fused(self, o: "_Obs", sc: StackedCameras, Xw: np.ndarray, G: np.ndarray) -> None:
-        """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion."""
+        """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion, in
+        vector form over (x, y): xy_d = xy (rad + 2 s) + q r2 with q = (p2, p1), s = q . xy;
+        d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2."""
         Xc = np.matmul(sc.R, Xw[:, :, None])[:, :, 0] + sc.t
-        self.z = Xc[:, 2]
-        iz = 1.0 / Xc[:, 2]
-        x = Xc[:, 0] * iz
-        y = Xc[:, 1] * iz
-        B = np.empty((len(x), 2, 3))
-        r = np.empty((len(x), 2))
+        self.z = z = Xc[:, 2]
+        iz = 1.0 / z
+        xy = Xc[:, :2] * iz[:, None]
+        P = np.empty((len(z), 2, 3))
+        P[:, :, :2] = _EYE2
+        P[:, :, 2] = -xy
         if sc.has_dist:
-            k1 = sc.k1
-            r2 = x * x + y * y
-            rad = 1.0 + r2 * (k1 + r2 * (sc.k2 + r2 * sc.k3))
-            drad2 = 2.0 * (k1 + r2 * (2.0 * sc.k2 + 3.0 * sc.k3 * r2))  # 2 d rad / d r2
-            xd = x * rad
-            yd = y * rad
-            a = rad + drad2 * x * x
-            c = drad2 * x * y
-            d = rad + drad2 * y * y
+            r2 = (xy * xy).sum(axis=1)
+            rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
+            drad2 = sc.k1x2 + r2 * (sc.k2x4 + sc.k3x6 * r2)
             if sc.has_tangential:
-                p1, p2 = sc.p1, sc.p2
-                xy2 = 2.0 * x * y
-                xd = xd + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
-                yd = yd + p1 * (r2 + 2.0 * y * y) + p2 * xy2
-                p1x, p1y, p2x, p2y = 2.0 * p1 * x, 2.0 * p1 * y, 2.0 * p2 * x, 2.0 * p2 * y
-                a = a + p1y + 3.0 * p2x
-                c = c + p1x + p2y
-                d = d + 3.0 * p1y + p2x
-            fu = sc.fx * iz
-            fv = sc.fy * iz
-            B[:, 0, 0] = fu * a
-            B[:, 0, 1] = fu * c
-            B[:, 0, 2] = -(B[:, 0, 0] * x + B[:, 0, 1] * y)
-            B[:, 1, 0] = fv * c
-            B[:, 1, 1] = fv * d
-            B[:, 1, 2] = -(B[:, 1, 0] * x + B[:, 1, 1] * y)
+                d = rad + 2.0 * (xy * sc.q).sum(axis=1)
+                xyd = xy * d[:, None] + sc.q * r2[:, None]
+                Jd = xy[:, :, None] * (drad2[:, None] * xy + sc.q2)[:, None, :] + sc.q2[:, :, None] * xy[:, None, :]
+            else:
+                d = rad
+                xyd = xy * d[:, None]
+                Jd = xy[:, :, None] * (drad2[:, None] * xy)[:, None, :]
+            Jd.reshape(-1, 4)[:, ::3] += d[:, None]
+            P = np.matmul(Jd, P)
         else:
-            xd, yd = x, y
-            fu = sc.fx * iz
-            fv = sc.fy * iz
-            B[:, 0, 0] = fu
-            B[:, 0, 1] = 0.0
-            B[:, 0, 2] = -fu * x
-            B[:, 1, 0] = 0.0
-            B[:, 1, 1] = fv
-            B[:, 1, 2] = -fv * y
-        r[:, 0] = sc.fx * xd + o.du
-        r[:, 1] = sc.fy * yd + o.dv
-        self.r = r
-        self.J = np.matmul(B, G)
+            xyd = xy
+        self.r = xyd * sc.f + o.off
+        # d(uv)/d(Xc) = f diag . Jd . [[1, 0, -x], [0, 1, -y]] / z ; then through G
+        self.J = np.matmul(P * (sc.f * iz[:, None])[:, :, None], G)
+
+    def stepped(self, step: np.ndarray, huber_px: float | None) -> "_Eval":
+        """The evaluation after a small step, to first order (r + J step; J and z kept):
+        exact to second order in the step, used for the last, tiny step."""
+        ev = object.__new__(_Eval)
+        ev.r = self.r + (self.J.reshape(-1, 6) @ step).reshape(-1, 2)
+        ev.z, ev.J = self.z, self.J
+        ev._weights(huber_px)
+        return ev
 
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted normal equations: H = J^T W J (6,6), g = J^T W r (6,)."""
         Jf = self.J.reshape(-1, 6)
-        Jw = Jf * np.repeat(self.w, 2)[:, None]
+        Jw = Jf if self.w is None else Jf * np.repeat(self.w, 2)[:, None]
         return Jw.T @ Jf, Jw.T @ self.r.reshape(-1)
 
 
 def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
-           max_iter: int, tiny_px2: float = 1e-5):
+           max_iter: int, tiny_px2: float = 1e-5, rel_tol: float = 1e-2):
     """Levenberg-Marquardt on the (Huber-weighted) reprojection error, left rotation-vector
-    increments R <- exp([w]x) R. A step that moves the predictions by less than tiny_px2
-    (sum of squared px, linearised) is applied as the last one, with residuals re-evaluated
-    and the Jacobian kept from the pose one tiny step away: near the optimum Gauss-Newton
-    converges quadratically, so the remaining error is ~1e-10 m, far below the pixel noise."""
+    increments R <- exp([w]x) R.
+
+    A step whose predicted cost decrease (linearised, px^2) is below max(tiny_px2,
+    rel_tol * cost) is applied as the last one, with the residuals updated to first order
+    (r + J step) and the Jacobian kept. Near the optimum Gauss-Newton converges quadratically,
+    so what is left is second order in that step (about 1e-4 of the cost), and ~1e-10 m on
+    noise-free data (where the cost goes to zero).
+    """
     ev = _Eval(o, sc, R, t, huber_px)
     if not np.isfinite(ev.cost):
         raise PoseError("start pose puts a mark behind a camera")
     lam = 1e-8
     it = 0
+    converged = False
     H, g = ev.normal()
     while it < max_iter:
         it += 1
+        Hd = H.copy()
+        Hd.flat[::7] *= 1.0 + lam
         try:
-            step = np.linalg.solve(H + np.diag(lam * np.diag(H)), -g)
+            step = np.linalg.solve(Hd, -g)
         except np.linalg.LinAlgError:
             raise PoseError("singular normal matrix (degenerate geometry)") from None
         m2 = float(step @ H @ step)
-        tiny = m2 < tiny_px2
+        tiny = m2 < max(tiny_px2, rel_tol * ev.cost)
         Rn = exp_so3(step[3:]) @ R
         tn = t + step[:3]
-        evn = _Eval(o, sc, Rn, tn, huber_px, jacobian_from=ev if tiny else None)
+        evn = ev.stepped(step, huber_px) if tiny else _Eval(o, sc, Rn, tn, huber_px)
         if tiny or evn.cost <= ev.cost:
             R, t, ev = Rn, tn, evn
             if tiny:
+                converged = True
                 break
             H, g = ev.normal()
             lam = max(lam * 0.1, 1e-10)
         else:
             lam *= 10.0
-            if lam > 1e6:
+            if lam > 1e6:  # no step lowers the cost: a stationary point
+                converged = True
                 break
     if not np.isfinite(ev.cost):
         raise PoseError("the solution puts a mark behind a camera")
-    return R, t, ev, it
+    return R, t, ev, it, converged
 
 
 def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, pixel_sigma: float | None,
@@ -411,30 +447,31 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
     """Checks (depth, conditioning) and covariance at the returned pose."""
     if ev is None:
         ev = _Eval(o, sc, R, t, None)
-    if (ev.z <= 0).any():
+    if ev.z.min() <= 0:
         bad = o.pairs()[int(np.argmin(ev.z))]
         raise PoseError(f"mark {bad[1]!r} is behind camera {bad[0]!r} at the solution")
     H, _ = ev.normal()
-    d = np.sqrt(np.diag(H))
-    if np.any(d == 0):
+    d = np.sqrt(H.diagonal())
+    if d.min() == 0:
         cond = np.inf
     else:
-        w, V = np.linalg.eigh(H / np.outer(d, d))
+        dd = np.outer(d, d)
+        w, V = np.linalg.eigh(H / dd)
         cond = np.inf if w[0] <= 0 else w[-1] / w[0]
     if cond > COND_MAX:
         why = ("marks are collinear in the base frame" if not _non_collinear(_distinct_points(o))
                else "too few marks or a degenerate view")
         raise PoseError(f"pose is ill-conditioned (scaled condition {cond:.1e} > {COND_MAX:.0e}): {why}")
     r = ev.r
-    e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+    e2 = (r * r).sum(axis=1)
     dof = r.size - 6
     if pixel_sigma is not None:
         s2 = float(pixel_sigma) ** 2
     elif dof > 0:
-        s2 = float((ev.w * e2).sum() / dof)
+        s2 = float(e2.sum() if ev.w is None else ev.w @ e2) / dof
     else:
         s2 = 1.0
-    return Pose(R=R, t=t, rms_px=float(np.sqrt(e2.mean())), cov=s2 * ((V / w) @ V.T) / np.outer(d, d), method=method,
+    return Pose(R=R, t=t, rms_px=math.sqrt(float(e2.sum()) / len(e2)), cov=(s2 * (V / w) @ V.T) / dd, method=method,
                 used=o.pairs(), residuals=r, rejected=list(rejected), iterations=iterations)
 
 
@@ -443,12 +480,14 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
 def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
                   observations: Sequence[Observation], method: str = "joint", prior: Pose | None = None,
                   pixel_sigma: float | None = None, huber_px: float = 2.0, reject_px: float = 3.0,
-                  max_iter: int = 10) -> Pose:
+                  max_rms_px: float = 5.0, max_iter: int = 20) -> Pose:
     """Base pose from mark observations (see the module docstring for methods and conventions).
 
     cams: {name: CameraModel}; marks: {name: (3,) base-frame metres}; observations: raw pixels.
     prior: a Pose to start the joint method from (e.g. the last frame's). huber_px: Huber loss
-    scale (px); reject_px: floor of the gross-outlier threshold (px). Raises PoseError.
+    scale (px); reject_px: floor of the gross-outlier threshold (px); max_rms_px: the joint and
+    nonstereo methods refuse a solution whose RMS residual exceeds it (a wrong local minimum;
+    the joint method then tries its next start). Raises PoseError.
     """
     if method not in METHODS:
         raise PoseError(f"unknown pose method {method!r}; use one of {', '.join(METHODS)}")
@@ -464,64 +503,104 @@ def estimate_pose(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarra
         return _finish(ob, StackedCameras(ob.cams, ob.cam), R, t, None, method, pixel_sigma)
     if method in ("nonstereo", "nonstereo-linear"):
         ob = o.subset(_one_camera_per_mark(o))
-        M, t = _linear12(ob)
+        M, t = _linear12(ob, complete=method == "nonstereo")
         R = nearest_rotation(M)
         sc = StackedCameras(ob.cams, ob.cam)
         if method == "nonstereo-linear":
             return _finish(ob, sc, R, t, None, method, pixel_sigma)
-        R, t, ev, it = _solve(ob, sc, R, t, None, max_iter)
-        return _finish(ob, sc, R, t, ev, method, pixel_sigma, iterations=it)
+        R, t, ev, it, converged = _solve(ob, sc, R, t, None, max_iter)
+        if not converged:
+            raise PoseError(f"no convergence in {max_iter} iterations from the linear start; the linear solution was too far off")
+        pose = _finish(ob, sc, R, t, ev, method, pixel_sigma, iterations=it)
+        if pose.rms_px > max_rms_px:
+            raise PoseError(f"no pose fits the observations from the linear start (rms {pose.rms_px:.1f} px > "
+                            f"{max_rms_px:g} px); the linear solution was too far off")
+        return pose
     # joint
     nmarks = len(set(o.mark))
     if nmarks < 3:
         raise PoseError(f"joint pose needs 3 or more marks, got {nmarks} marks in {len(o.uv)} observations")
+    errors: list[str] = []
+    best: Pose | None = None
+    for start in _joint_starts(o, marks, prior, errors):
+        try:
+            pose, consistent = _joint_from(o, start, huber_px, reject_px, max_iter, pixel_sigma)
+        except PoseError as e:
+            errors.append(str(e))
+            continue
+        if not consistent or pose.rms_px > max_rms_px:
+            errors.append(f"no pose fits the observations from the {start[2]} start (rms {pose.rms_px:.1f} px, "
+                          f"worst {np.sqrt((pose.residuals ** 2).sum(axis=1)).max():.1f} px)")
+            continue
+        if not pose.rejected:
+            return pose  # consistent without rejecting anything: done
+        if best is None or pose.rms_px < best.rms_px:
+            best = pose
+    if best is not None:
+        return best
+    if not errors:
+        errors.append("no start")
+    raise PoseError(("joint pose failed: " if any("fits" in e for e in errors)
+                     else "joint pose has no start (give a prior): ") + "; ".join(errors))
+
+
+def _joint_starts(o: _Obs, marks, prior: Pose | None, errors: list[str]):
+    """Starting poses (R, t, name) for the joint method, lazily: prior, linear, stereo."""
     if prior is not None:
-        R, t = np.asarray(prior.R, dtype=float), np.asarray(prior.t, dtype=float)
-    else:
-        R = t = None
-        errors = []
-        pts = _distinct_points(o)
-        if not _non_collinear(pts):
-            raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
-        if len(o.uv) >= 6 and _non_coplanar(pts):
-            try:
-                M, t = _linear12(o)
-                R = nearest_rotation(M)
-            except PoseError as e:
-                errors.append(str(e))
-        if R is None:
-            try:
-                names, P = _stereo_points(o, "optimal")
-                R, t = _kabsch(np.array([np.asarray(marks[m], dtype=float) for m in names]), P)
-            except PoseError as e:
-                errors.append(str(e))
-        if R is None:
-            raise PoseError("joint pose has no start (give a prior): " + "; ".join(errors))
+        yield np.asarray(prior.R, dtype=float), np.asarray(prior.t, dtype=float), "prior"
+    pts = _distinct_points(o)
+    if not _non_collinear(pts):
+        raise PoseError("marks are collinear in the base frame; rotation about their line is undetermined")
+    if len(o.uv) >= 6 and _non_coplanar(pts):
+        try:
+            M, t = _linear12(o, complete=True)
+            yield nearest_rotation(M), t, "linear"
+        except PoseError as e:
+            errors.append(str(e))
+    try:
+        names, P = _stereo_points(o, "optimal")
+        yield (*_kabsch(np.array([np.asarray(marks[m], dtype=float) for m in names]), P), "stereo")
+    except PoseError as e:
+        errors.append(str(e))
+
+
+def _joint_from(o: _Obs, start, huber_px: float, reject_px: float, max_iter: int,
+                pixel_sigma) -> tuple[Pose, bool]:
+    """Robust LM from one start, then rejection of gross outliers one at a time (at most a
+    third of the observations, keeping at least six so that an outlier stays identifiable).
+    Returns the pose and whether it converged with every kept residual within the outlier
+    threshold."""
+    R, t, _ = start
     sc = StackedCameras(o.cams, o.cam)
-    R, t, ev, it = _solve(o, sc, R, t, huber_px, max_iter)
+    R, t, ev, it, converged = _solve(o, sc, R, t, huber_px, max_iter)
     rejected: list[tuple[str, str]] = []
-    while len(o.uv) > 3:
+    max_reject = len(o.uv) // 3
+    while True:
         e = np.sqrt(ev.r[:, 0] ** 2 + ev.r[:, 1] ** 2)
         sigma = np.sort(e)[len(e) // 2] / 1.1774  # median of a 2-D Gaussian error norm is 1.1774 sigma
         worst = int(np.argmax(e))
-        if e[worst] <= max(reject_px, 6.0 * sigma):
+        consistent = converged and bool(e[worst] <= max(reject_px, 6.0 * sigma))
+        if consistent or len(o.uv) <= 6 or len(rejected) >= max_reject:
             break
-        keep = np.delete(np.arange(len(o.uv)), worst)
-        sub = o.subset(keep)
+        sub = o.subset(np.delete(np.arange(len(o.uv)), worst))
         if len(set(sub.mark)) < 3:
             break
         rejected.append(o.pairs()[worst])
         o = sub
         sc = StackedCameras(o.cams, o.cam)
-        R, t, ev, it2 = _solve(o, sc, R, t, huber_px, max_iter)
+        R, t, ev, it2, converged = _solve(o, sc, R, t, huber_px, max_iter)
         it += it2
-    return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it)
+    return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it), consistent
 
 
 def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
                       observations: Sequence[Observation], prior: Pose | None = None) -> dict[str, bool]:
-    """Which methods could run on these observations (mark-count and base-frame geometry
-    checks only; a degenerate view can still make estimate_pose raise)."""
+    """Which methods could run on these observations: mark counts and base-frame geometry,
+    and for the non-stereo methods (and the joint method's linear start) the condition of the
+    12-unknown linear system, which is singular for some layouts (three marks on each of two
+    parallel faces, one face per camera: nonstereo-linear cannot run, nonstereo and joint
+    complete the missing direction). About 0.1 ms; a degenerate view can still make
+    estimate_pose raise."""
     try:
         o = _Obs(cams, marks, observations)
     except PoseError:
@@ -529,8 +608,19 @@ def methods_available(cams: Mapping[str, CameraModel], marks: Mapping[str, np.nd
     smarks = _stereo_marks(o)
     stereo = len(smarks) >= 3 and _non_collinear(np.array([marks[m] for m in smarks], dtype=float))
     pts = _distinct_points(o) if len(o.uv) else np.zeros((0, 3))
-    nonstereo = len(pts) >= 6 and _non_coplanar(pts)
+
+    def linear_ok(sub: _Obs, complete: bool) -> bool:
+        try:
+            _linear12(sub, complete)
+            return True
+        except PoseError:
+            return False
+
+    shape_ok = len(pts) >= 6 and _non_coplanar(pts)
+    one = o.subset(_one_camera_per_mark(o)) if shape_ok else None
+    nonstereo = shape_ok and linear_ok(one, True)
+    nonstereo_lin = nonstereo and linear_ok(one, False)
     joint = len(pts) >= 3 and _non_collinear(pts) and (
-        prior is not None or stereo or (len(o.uv) >= 6 and _non_coplanar(pts)))
+        prior is not None or stereo or nonstereo or (len(o.uv) >= 6 and shape_ok and linear_ok(o, True)))
     return {"joint": joint, "stereo": stereo, "nonstereo": nonstereo,
-            "stereo-linear": stereo, "nonstereo-linear": nonstereo}
+            "stereo-linear": stereo, "nonstereo-linear": nonstereo_lin}
