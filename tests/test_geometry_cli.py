@@ -19,12 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 CAMS = example_cameras()
 
 
-@pytest.fixture(autouse=True)
-def with_calibrate(monkeypatch):
-    if "calibrate" not in cli.COMMANDS:
-        monkeypatch.setattr(cli, "COMMANDS", cli.COMMANDS + ["calibrate"])
-
-
 @pytest.fixture(scope="module")
 def board_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("board")
@@ -132,7 +126,7 @@ def _dot_images(tmp_path, obj):
 
 
 def test_dlt(tmp_path, capsys):
-    obj_file = ROOT / "config/calib-object.yaml"
+    obj_file = ROOT / "config/calib/calib-object.yaml"
     obj = load_object(str(obj_file))
     paths = _dot_images(tmp_path, obj)
     out = tmp_path / "calib.yaml"
@@ -160,7 +154,7 @@ def test_dlt(tmp_path, capsys):
 
 
 def test_dlt_errors(tmp_path, capsys):
-    obj_file = ROOT / "config/calib-object.yaml"
+    obj_file = ROOT / "config/calib/calib-object.yaml"
     paths = _dot_images(tmp_path, load_object(str(obj_file)))
     blank = tmp_path / "blank.png"
     cv2.imwrite(str(blank), np.full((480, 640), 20, np.uint8))

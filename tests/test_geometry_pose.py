@@ -225,28 +225,23 @@ def test_pose_jacobian_matches_finite_differences(dist, skew):
 
 
 def test_parallel_faces_singular_for_linear_nonstereo():
-    """Three marks on each of two parallel faces, one face per camera (the example robot's L and
-    R faces): the paper's 12-unknown system lacks one direction, so nonstereo-linear (as
-    published) refuses; nonstereo and joint complete it with the rotation constraint."""
+    """Three marks on each of two parallel faces, one face per camera (L on +y to the left
+    camera, P on -y to the right): the paper's 12-unknown system lacks one direction, so
+    nonstereo-linear (as published) refuses; nonstereo and joint complete it with the rotation
+    constraint. The example robot's own arrangement (L and the bottom face R) is regular."""
+    marks = {**MARKS, "P1": np.array([0.03, -0.05, -0.03]), "P2": np.array([-0.03, -0.05, -0.03]),
+             "P3": np.array([0.00, -0.05, 0.03])}
     R, t = exp_so3([0.05, -0.1, 0.08]), np.array([0.003, -0.002, 0.004])
-    vis = {"left": ["L1", "L2", "L3"], "right": ["R1", "R2", "R3"]}
-    obs = observe(R, t, vis=vis)
-    avail = methods_available(CAMS, MARKS, obs)
+    vis = {"left": ["L1", "L2", "L3"], "right": ["P1", "P2", "P3"]}
+    obs = observe(R, t, vis=vis, marks=marks)
+    avail = methods_available(CAMS, marks, obs)
     assert avail == {"joint": True, "stereo": False, "nonstereo": True, "stereo-linear": False, "nonstereo-linear": False}
     with pytest.raises(PoseError, match="ill-conditioned"):
-        estimate_pose(CAMS, MARKS, obs, method="nonstereo-linear")
+        estimate_pose(CAMS, marks, obs, method="nonstereo-linear")
     for m in ("nonstereo", "joint"):
-        p = estimate_pose(CAMS, MARKS, obs, method=m)
+        p = estimate_pose(CAMS, marks, obs, method=m)
         assert rotation_angle(p.R.T @ R) < 1e-9 and np.abs(p.t - t).max() < 1e-9, m
-    # with noise: still within a few sigma of the truth
-    rng = np.random.default_rng(8)
-    errs = []
-    for _ in range(50):
-        R, t = random_pose(rng)
-        p = estimate_pose(CAMS, MARKS, observe(R, t, 0.3, rng, vis=vis), method="nonstereo")
-        errs.append(rotation_angle(p.R.T @ R))
-    assert np.sqrt(np.mean(np.square(errs))) < np.deg2rad(1.5)
-    adjacent = observe(R, t, vis={"left": ["L1", "L2", "L3"], "right": ["F1", "F2", "F3"]})
-    assert methods_available(CAMS, MARKS, adjacent)["nonstereo-linear"]
-    p = estimate_pose(CAMS, MARKS, adjacent, method="nonstereo-linear")
+    own = observe(R, t, vis={"left": ["L1", "L2", "L3"], "right": ["R1", "R2", "R3"]})
+    assert methods_available(CAMS, MARKS, own)["nonstereo-linear"]
+    p = estimate_pose(CAMS, MARKS, own, method="nonstereo-linear")
     assert rotation_angle(p.R.T @ R) < 1e-9

@@ -1,10 +1,12 @@
 """The example rig geometry (synthetic, metres), matching config/parts/robot.yaml and
 config/calib/rack-stereo.yaml: two cameras about a 10 cm base cube.
 
-Rack frame: z up, the holder (cube centre) at the origin, the cameras on the +x side at
-(0.75, +-0.40, 0) looking at the origin (0.85 m away, 56 deg apart), 640x480, f = 800 px,
-mild barrel distortion. Nine marks: F1-F3 on the +x face (seen by both cameras), L1-L3 on
-the +y face (left camera only), R1-R3 on the -y face (right camera only).
+Rack frame: z up, the holder (cube centre) at the origin, the cameras on the +x side looking
+at the origin: the left one at (0.70, 0.45, 0.10), level, the right one at (0.65, -0.30,
+-0.40), below (0.84 and 0.82 m away), 640x480, f = 800 px, mild barrel distortion. Nine
+marks: F1-F3 on the +x face (seen by both cameras), L1-L3 on the +y face (left camera only),
+R1-R3 on the -z face (right camera only; not parallel to the left camera's face, which keeps
+the paper's 12-unknown non-stereo system regular).
 Used by the pose and calibration benchmarks and tests.
 """
 
@@ -31,8 +33,8 @@ def example_cameras(f: float = 800.0, dist=(-0.05, 0.01, 2e-4, -1e-4, 0.0)) -> d
     """{'left', 'right'} cameras of the example rig."""
     K = np.array([[f, 0.0, 319.5], [0.0, f, 239.5], [0.0, 0.0, 1.0]])
     cams = {}
-    for name, y in (("left", 0.40), ("right", -0.40)):
-        R, t = look_at(np.array([0.75, y, 0.0]), np.zeros(3))
+    for name, pos in (("left", (0.70, 0.45, 0.10)), ("right", (0.65, -0.30, -0.40))):
+        R, t = look_at(np.array(pos), np.zeros(3))
         cams[name] = CameraModel(K, list(dist), R, t, (640, 480))
     return cams
 
@@ -42,7 +44,7 @@ def example_marks() -> dict[str, np.ndarray]:
     return {
         "F1": np.array([0.05, -0.03, -0.03]), "F2": np.array([0.05, 0.03, -0.03]), "F3": np.array([0.05, 0.00, 0.03]),
         "L1": np.array([-0.03, 0.05, -0.03]), "L2": np.array([0.03, 0.05, -0.03]), "L3": np.array([0.00, 0.05, 0.03]),
-        "R1": np.array([0.03, -0.05, -0.03]), "R2": np.array([-0.03, -0.05, -0.03]), "R3": np.array([0.00, -0.05, 0.03]),
+        "R1": np.array([0.03, -0.03, -0.05]), "R2": np.array([-0.03, -0.03, -0.05]), "R3": np.array([0.00, 0.03, -0.05]),
     }
 
 

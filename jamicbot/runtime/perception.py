@@ -127,6 +127,7 @@ class Perception:
         self.pixel_sigma = rig.pose.pixel_sigma
         self.margin = tr.template / 2 + 1
         self._frame_no = 0
+        self._last: dict[str, Pose] = {}  # each method's last pose
 
     # -- windows -----------------------------------------------------------------------------
 
@@ -200,16 +201,22 @@ class Perception:
     def _solve(self, m: FrameMeasurement, method: str, prior: Pose | None) -> None:
         obs = method_subset(method, self.base, m.observations)
         try:
-            m.poses[method] = estimate_pose(self.cams, self.base_marks, obs, method,
-                                            prior=prior if method == "joint" else None,
-                                            pixel_sigma=self.pixel_sigma)
+            pose = estimate_pose(self.cams, self.base_marks, obs, method,
+                                 prior=prior if method == "joint" else None, pixel_sigma=self.pixel_sigma)
         except PoseError as e:
             m.pose_errors[method] = str(e)
+            return
+        m.poses[method] = pose
+        self._last[method] = pose
 
     def record_poses(self, m: FrameMeasurement, prior: Pose | None) -> None:
-        """Solve the recorded pose methods too (after the command is out: off the critical path)."""
+        """Solve the recorded pose methods too (after the command is out: off the critical path).
+
+        A recorded joint method starts from its own last pose, so it keeps the base while the
+        configured method has lost it; ``prior`` is the start until it has one.
+        """
         for method in self.record:
-            self._solve(m, method, prior)
+            self._solve(m, method, self._last.get(method, prior))
 
     def measure(self, canvas: np.ndarray, frames: Mapping[str, np.ndarray | None],
                 predicted: tuple[np.ndarray, np.ndarray] | None, prior: Pose | None) -> FrameMeasurement:
