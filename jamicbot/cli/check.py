@@ -7,6 +7,7 @@ import time
 
 from ..devices import BuildContext, Camera, DeviceError
 from ..devices.registry import build, device_configs, uses_twin
+from ..geometry import load_calibration
 from ..rig import load_rig
 from .table import table
 
@@ -47,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     print(f"{args.rig}: rig {rig.name!r} is valid ({len(rig.cameras)} cameras, {len(rig.arm.joints)} joints, "
           f"{len(rig.base.marks)} base marks, actuator {rig.actuator.type})")
+    cams = load_calibration(rig.calibration)  # the calibration file in full, not just its names
+    print(f"{rig.calibration}: calibration of {', '.join(cams)} is valid")
     ctx = BuildContext(rig)
     if uses_twin(rig):
         from ..sim import Twin
