@@ -24,17 +24,26 @@ class Clock(Protocol):
 
 
 class WallClock:
-    """Real time: ``time.monotonic`` seconds."""
+    """Real time: ``time.monotonic`` seconds.
+
+    ``sleep_until`` sleeps to within ``spin`` seconds of the deadline, then spins: the wake-up
+    is on time to a few microseconds and the core is warm when the frame's work starts.
+    """
 
     virtual = False
+
+    def __init__(self, spin: float = 0.001) -> None:
+        self.spin = spin
 
     def now(self) -> float:
         return time.monotonic()
 
     def sleep_until(self, t: float) -> None:
         dt = t - time.monotonic()
-        if dt > 0:
-            time.sleep(dt)
+        if dt > self.spin:
+            time.sleep(dt - self.spin)
+        while time.monotonic() < t:
+            pass
 
     def sleep(self, dt: float) -> None:
         self.sleep_until(self.now() + dt)

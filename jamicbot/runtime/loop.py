@@ -331,7 +331,11 @@ class DropLoop:
             self._set_torque_off()
         w_write = time.perf_counter()
         self._flush_transitions()
-        self.perception.record_poses(m, self._prior)  # for the record: after the command is out
+        # off the critical path, after the command is out: the recorded methods, new windows
+        self.perception.record_poses(m, self._prior)
+        self.perception.start_new_windows(m, canvas.image, images)
+        if m.windows_started:
+            self._event("tracking", f"windows started on marks that came into view: {', '.join(m.windows_started)}")
         w_record = time.perf_counter()
 
         latency = w_write - w_avail

@@ -128,6 +128,7 @@ class Perception:
         self.margin = tr.template / 2 + 1
         self._frame_no = 0
         self._last: dict[str, Pose] = {}  # each method's last pose
+        self._expected: dict[tuple[str, str], np.ndarray] = {}  # marks expected in view this frame
 
     # -- windows -----------------------------------------------------------------------------
 
@@ -209,6 +210,13 @@ class Perception:
         m.poses[method] = pose
         self._last[method] = pose
 
+    def start_new_windows(self, m: FrameMeasurement, canvas: np.ndarray,
+                          frames: Mapping[str, np.ndarray | None]) -> None:
+        """Every few frames, start windows on marks that came into view (after the command is
+        out: a new window first counts in the next frame). Names go to ``m.windows_started``."""
+        if self._expected and self._frame_no % ADD_EVERY == 0:
+            m.windows_started = self._start(canvas, frames, self._expected, roi=True)
+
     def record_poses(self, m: FrameMeasurement, prior: Pose | None) -> None:
         """Solve the recorded pose methods too (after the command is out: off the critical path).
 
@@ -226,10 +234,7 @@ class Perception:
         start the joint method from.
         """
         self._frame_no += 1
-        preds, exp = self._predictions(predicted)
-        started = []
-        if exp and self._frame_no % ADD_EVERY == 0:
-            started = self._start(canvas, frames, exp, roi=True)
+        preds, self._expected = self._predictions(predicted)
         tracks = self.tracker.update(canvas, preds) if self.tracker.names else {}
         base_obs, target_obs = [], []
         for name, tr in tracks.items():
@@ -240,7 +245,7 @@ class Perception:
                 continue
             ob = Observation(cam, mark, self._camera_uv(cam, tr.uv))
             (base_obs if mark in self.base_marks else target_obs).append(ob)
-        m = FrameMeasurement(tracks, base_obs, windows_started=started)
+        m = FrameMeasurement(tracks, base_obs)
         self._solve(m, self.method, prior)
         m.target, m.target_source = self._target(target_obs)
         return m

@@ -1,0 +1,80 @@
+"""Drop-loop latency: real-time bench drops at 60 Hz on the twin, and a fast bench drop.
+
+    PYTHONPATH=. python tools/bench/loop.py [--scenario bench] [--drops 1] [--window 10]
+
+For each real-time drop (wall clock, the twin rendering both cameras at 60 Hz): end-to-end
+latency (frames in hand -> command written) p50 / p99 / max, deadline misses, per-stage times
+and each stage's share of the wall time ("wait" is the camera read: the twin's physics and
+rendering, and the sleep until the next frame). The baseline, from the same frames, is the naive order that
+solves every recorded pose method before writing the command (measure + record + control +
+write); the ratio shows what moving the record off the critical path buys. Then the wall time
+of a fast (virtual clock) bench drop of the full window.
+
+Targets: end-to-end p99 under 3 ms and no deadline miss over a 10 s drop at 60 Hz; a fast
+bench drop in under 10 s of wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import time
+
+import numpy as np
+
+from jamicbot.rig import load_rig
+from jamicbot.runtime.session import RunOptions, run_drop
+from jamicbot.sim.scenarios import scenario_path
+
+
+def _pct(a) -> str:
+    a = np.asarray(a) * 1e3
+    return f"p50 {np.percentile(a, 50):6.3f}  p99 {np.percentile(a, 99):6.3f}  max {a.max():6.3f} ms"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="bench")
+    ap.add_argument("--drops", type=int, default=1, help="real-time drops to run")
+    ap.add_argument("--window", type=float, default=10.0, help="microgravity window, s")
+    ap.add_argument("--no-log", action="store_true", help="real-time drops without the MCAP writer")
+    a = ap.parse_args()
+    logging.disable(logging.WARNING)
+    rig = load_rig(scenario_path(a.scenario))
+    rig = rig.model_copy(update={"window": rig.window.model_copy(update={"duration": a.window})})
+    print(f"drop loop benchmark: scenario {a.scenario}, {rig.rate_hz:g} Hz, window {a.window:g} s, "
+          f"{os.cpu_count()} CPUs, pose method {rig.pose.method} (+ recorded {', '.join(rig.pose.record)})")
+    for i in range(a.drops):
+        cpu0, w0 = time.process_time(), time.perf_counter()
+        rec = run_drop(rig, RunOptions(fast=False, log=not a.no_log, progress=False))
+        wall, cpu = time.perf_counter() - w0, time.process_time() - cpu0
+        s = rec.summary
+        st = {k: np.asarray(v) for k, v in rec.stages.items()}
+        naive = st["measure"] + st["record"] + st["control"] + st["write"] + st["canvas"]
+        lat = np.asarray(rec.latency)
+        print(f"\nreal-time drop {i + 1}: outcome {s['outcome']}, {s['frames']} frames in {wall:.2f} s wall "
+              f"(process CPU {cpu:.2f} s = {cpu / wall:.0%} of one core)")
+        print(f"  end-to-end latency  {_pct(lat)}   deadline {s['deadline_ms']:.2f} ms, misses {s['deadline_misses']}")
+        print(f"  naive baseline      {_pct(naive)}   (every pose method before the command)")
+        print(f"  ratio baseline/loop p50 {np.median(naive) / np.median(lat):.2f}x, p99 "
+              f"{np.percentile(naive, 99) / np.percentile(lat, 99):.2f}x")
+        for k, v in st.items():
+            print(f"  stage {k:<9} {_pct(v)}   {v.sum() / wall:6.1%} of the wall time")
+        tel = s.get("telemetry", {})
+        print(f"  log: {tel.get('messages_written', '?')} messages, images dropped {tel.get('images_dropped', '?')}")
+        if s.get("log"):
+            os.remove(s["log"])
+    w0 = time.perf_counter()
+    rec = run_drop(rig, RunOptions(fast=True, log=True, progress=False))
+    wall = time.perf_counter() - w0
+    print(f"\nfast bench drop: outcome {rec.summary['outcome']}, {rec.summary['frames']} frames, "
+          f"{rec.summary['duration_s']:.2f} s simulated in {wall:.2f} s wall "
+          f"({rec.summary['duration_s'] / wall:.2f}x real time)")
+    if rec.summary.get("log"):
+        os.remove(rec.summary["log"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
