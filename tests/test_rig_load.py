@@ -76,3 +76,11 @@ def test_rpy_matrix_is_z_y_x():
 
 def test_actuator_kinds_partition():
     assert not set(BUS_ACTUATORS) & set(RADIO_ACTUATORS)
+
+
+def test_rig_file_reference_is_current():
+    """docs/rig-file.md is generated from the schema: regenerate it after a schema change with
+    `python -m jamicbot.rig.reference > docs/rig-file.md`."""
+    from jamicbot.rig.reference import reference_markdown
+
+    assert (CONFIG.parent / "docs" / "rig-file.md").read_text() == reference_markdown()

@@ -13,7 +13,6 @@ position mode a goal of -131073 ticks (bytes ``FF FF FD FF``) is such a packet.
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import dynamixel_sdk as dxl
 from dynamixel_sdk.protocol1_packet_handler import Protocol1PacketHandler
@@ -133,6 +132,7 @@ class DynamixelBus(SerialServoBus):
     """Arm joints on DYNAMIXEL servos (rig type ``dynamixel``)."""
 
     backend = "dynamixel"
+    COMM_CODES = (dxl.COMM_SUCCESS, dxl.COMM_RX_TIMEOUT, dxl.COMM_RX_CORRUPT)
 
     def __init__(self, name: str, joints: JointMap, port: str, baud: int = 1_000_000, *,
                  protocol: float = 2.0, clock: Clock | None = None, **kw) -> None:
@@ -168,18 +168,6 @@ class DynamixelBus(SerialServoBus):
         return dxl.GroupSyncRead(port, ph, reg.address, reg.size)
 
     # -- results -------------------------------------------------------------------------------
-
-    def _comm_kind(self, result: int) -> Literal["ok", "timeout", "corrupt", "other"]:
-        if result == dxl.COMM_SUCCESS:
-            return "ok"
-        if result == dxl.COMM_RX_TIMEOUT:
-            return "timeout"
-        if result == dxl.COMM_RX_CORRUPT:
-            return "corrupt"
-        return "other"
-
-    def _corrupt_code(self) -> int:
-        return dxl.COMM_RX_CORRUPT
 
     def _status_problem(self, error: int) -> tuple[str, bool] | None:
         if self.protocol == 2.0:

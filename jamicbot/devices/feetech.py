@@ -116,6 +116,7 @@ class FeetechBus(SerialServoBus):
     """Arm joints on Feetech STS or SCS servos (rig type ``feetech``)."""
 
     backend = "feetech"
+    COMM_CODES = (scs.COMM_SUCCESS, scs.COMM_RX_TIMEOUT, scs.COMM_RX_CORRUPT)
 
     def __init__(self, name: str, joints: JointMap, port: str, baud: int = 1_000_000, *,
                  series: Literal["sts", "scs"] = "sts", clock: Clock | None = None, **kw) -> None:
@@ -157,18 +158,6 @@ class FeetechBus(SerialServoBus):
         self.write_register(sid, "lock", 1)
 
     # -- results -------------------------------------------------------------------------------
-
-    def _comm_kind(self, result: int) -> Literal["ok", "timeout", "corrupt", "other"]:
-        if result == scs.COMM_SUCCESS:
-            return "ok"
-        if result == scs.COMM_RX_TIMEOUT:
-            return "timeout"
-        if result == scs.COMM_RX_CORRUPT:
-            return "corrupt"
-        return "other"
-
-    def _corrupt_code(self) -> int:
-        return scs.COMM_RX_CORRUPT
 
     def _status_problem(self, error: int) -> tuple[str, bool] | None:
         alarms = [t for b, t in ALARM_BITS.items() if error & b]

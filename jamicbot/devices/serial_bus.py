@@ -324,9 +324,12 @@ class SerialServoBus(JointActuator):
     def _make_sync_read(self, reg: Register) -> GroupSyncReadLike:
         ...
 
-    @abstractmethod
+    # the SDK's result codes for success, no status packet, a corrupt status packet
+    COMM_CODES: ClassVar[tuple[int, int, int]]
+
     def _comm_kind(self, result: int) -> Literal["ok", "timeout", "corrupt", "other"]:
-        ...
+        ok, timeout, corrupt = self.COMM_CODES
+        return "ok" if result == ok else "timeout" if result == timeout else "corrupt" if result == corrupt else "other"
 
     @abstractmethod
     def _status_problem(self, error: int) -> tuple[str, bool] | None:
@@ -435,9 +438,9 @@ class SerialServoBus(JointActuator):
 
         self._transact(f"write of {name}", sid, once)
 
-    @abstractmethod
     def _corrupt_code(self) -> int:
         """The SDK's "corrupt status packet" result code."""
+        return self.COMM_CODES[2]
 
     def _sync_write(self, writer: GroupSyncWriteLike, reg: Register, values: Mapping[int, int]) -> None:
         """One sync-write packet: ``values`` {id: value} into ``reg`` of every servo."""

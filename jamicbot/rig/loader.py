@@ -127,13 +127,13 @@ def _read_with_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
 # --------------------------------------------------------------------------- errors
 
 
-def _unwrap(tp: Any) -> list[Any]:
+def union_members(tp: Any) -> list[Any]:
     """The concrete types inside Optional/Union/Annotated."""
     origin = typing.get_origin(tp)
     if origin is typing.Annotated:
-        return _unwrap(typing.get_args(tp)[0])
+        return union_members(typing.get_args(tp)[0])
     if origin in (typing.Union, types.UnionType):
-        return [t for a in typing.get_args(tp) for t in _unwrap(a)]
+        return [t for a in typing.get_args(tp) for t in union_members(a)]
     return [tp]
 
 
@@ -143,7 +143,7 @@ def _model_fields_at(loc: tuple) -> list[str] | None:
     for elem in loc[:-1]:
         nxt: list[Any] = []
         for tp in current:
-            for t in _unwrap(tp):
+            for t in union_members(tp):
                 origin = typing.get_origin(t)
                 if isinstance(elem, int) and origin in (list, tuple):
                     nxt.append(typing.get_args(t)[0])
@@ -152,10 +152,10 @@ def _model_fields_at(loc: tuple) -> list[str] | None:
                         nxt.append(t.model_fields[elem].annotation)
                     else:  # a union tag: keep the member whose type literal matches
                         f = t.model_fields.get("type")
-                        if f is not None and elem in typing.get_args(_unwrap(f.annotation)[0]):
+                        if f is not None and elem in typing.get_args(union_members(f.annotation)[0]):
                             nxt.append(t)
         current = nxt
-    names = [n for t in current for u in _unwrap(t) if isinstance(u, type) and issubclass(u, BaseModel)
+    names = [n for t in current for u in union_members(t) if isinstance(u, type) and issubclass(u, BaseModel)
              for n in u.model_fields if n != "source"]
     return names or None
 
