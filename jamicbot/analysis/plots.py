@@ -28,7 +28,11 @@ def _figure(rows: int, height: float = 2.2) -> tuple[Figure, list]:
 
 
 def _events(ax, evts: Sequence[Event], label: bool) -> None:
+    """Sequence transitions as vertical lines, labelled with the state entered (other events,
+    such as faults and trigger details, are in the HTML page's event table)."""
     for e in evts:
+        if not e.to:
+            continue
         ax.axvline(e.t, color="0.5", lw=0.8, ls=":")
         if label:
             ax.annotate(e.label, (e.t, 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=7,

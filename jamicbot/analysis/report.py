@@ -242,6 +242,12 @@ def write_html(files: ReportFiles, log: RunLog) -> Path:
                   f"<p>Line fits {RELEASE_WINDOW[0]:g}-{RELEASE_WINDOW[1]:g} s after the release event "
                   "(1-sigma from the fit residuals; rack frame; L about the base's centre of mass).</p>",
                   _release_table(files.release)]
+    evts = events(log)
+    if evts:
+        rows = "".join(f"<tr><td>{e.t:.4f}</td><td>{html.escape(e.kind)}</td><td>{html.escape(e.frm or '')}</td>"
+                       f"<td>{html.escape(e.to or '')}</td><td>{html.escape(e.reason or '')}</td></tr>" for e in evts)
+        parts += ["<h2>Events</h2>", "<table><tr><th>t (s)</th><th>kind</th><th>from</th><th>to</th>"
+                  f"<th>reason</th></tr>{rows}</table>"]
     if files.notes:
         parts += ["<h2>Notes</h2><ul>"] + [f"<li>{html.escape(n)}</li>" for n in files.notes] + ["</ul>"]
     links = [(name, p) for name, p in files.csv.items()]
