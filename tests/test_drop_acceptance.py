@@ -18,9 +18,10 @@ from jamicbot.runtime.session import RunOptions, run_drop
 from jamicbot.sim.scenarios import scenario_path
 
 
-def _run(scenario: str, method: str, window: float | None = 3.0) -> dict:
+def _run(scenario: str, method: str, window: float | None = 3.0, law: str = "ik") -> dict:
     rig = load_rig(scenario_path(scenario))
-    upd = {"pose": rig.pose.model_copy(update={"method": method})}
+    upd = {"pose": rig.pose.model_copy(update={"method": method}),
+           "control": rig.control.model_copy(update={"law": law})}
     if window is not None:
         upd["window"] = rig.window.model_copy(update={"duration": window})
     rig = rig.model_copy(update=upd)
@@ -36,6 +37,13 @@ def test_nominal_bench_captures_with_every_method(method):
     assert s["method_availability"] == {"stereo": 1.0, "nonstereo": 1.0, "joint": 1.0}
     # the pose error against the twin's truth is reported and small
     assert s["pose_error"]["pos_mm_rms"] < 0.5 and s["pose_error"]["rot_deg_rms"] < 0.5
+
+
+def test_nominal_bench_captures_with_the_generalized_jacobian_law():
+    """Resolved-rate control with the free-floating robot's generalized Jacobian."""
+    s = _run("bench", "joint", law="gjm")
+    assert s["outcome"] == "captured", s["transitions"]
+    assert s["min_tip_to_target_mm"] < 10.0
 
 
 @pytest.mark.parametrize("method, outcome", [("stereo", "lost"), ("nonstereo", "captured"), ("joint", "captured")])
