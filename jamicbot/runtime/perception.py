@@ -187,10 +187,13 @@ class Perception:
         exp = expected_marks(self.cams, self.base, predicted[0], predicted[1], self.margin)
         preds = {}
         names = set(self.tracker.names)
+        regions = self.layout.regions
         for (cam, mark), uv in exp.items():
             k = self.key(cam, mark)
-            if k in names:
-                preds[k] = tuple(self.layout.to_canvas(cam, uv))
+            if k in names:  # to_canvas, inlined: this runs for every window every frame
+                reg = regions[cam]
+                sx, sy = reg.scale
+                preds[k] = (reg.x + (uv[0] + 0.5) * sx - 0.5, reg.y + (uv[1] + 0.5) * sy - 0.5)
         return preds, exp
 
     def _camera_uv(self, camera: str, uv_canvas: tuple[float, float]) -> np.ndarray:
