@@ -129,7 +129,7 @@ def test_nonstereo_split() -> None:
     assert _nonstereo_split(np.array([1, 1, 1, 0], bool), np.array([1, 1, 1, 0], bool)) is None
 
 
-def test_cli_coverage(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_cli_coverage(tmp_path: Path, capsys) -> None:
     from jamicbot import cli
 
     png = tmp_path / "map.png"

@@ -188,7 +188,7 @@ def test_cli_report_and_bad_inputs(run_log, tmp_path: Path, capsys) -> None:
         assert "\n" not in str(e.value)
 
 
-def test_cli_exit_code_2(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_cli_exit_code_2(tmp_path: Path, capsys) -> None:
     from jamicbot import cli
 
     assert cli.main(["report", str(tmp_path / "nope.mcap")]) == 2

@@ -6,15 +6,11 @@ fails from a given time on.
 
 from __future__ import annotations
 
-import threading
 
-import numpy as np
-import pytest
 
 from jamicbot.clock import VirtualClock
 from jamicbot.devices import BuildContext, DeviceNotFound, DeviceTimeout, build_devices
 from jamicbot.devices.mock import MockTrigger
-from jamicbot.geometry import load_calibration
 from jamicbot.rig import load_rig
 from jamicbot.runtime.loop import MAX_WRITE_FAILURES, DropLoop, LoopOptions
 from jamicbot.runtime.telemetry_bridge import LoopTelemetry

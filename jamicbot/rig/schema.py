@@ -23,7 +23,6 @@ from .types import (
     Positive,
     Real,
     RigPath,
-    Rotation,
     Strict,
     Vec3,
 )
