@@ -6,8 +6,10 @@
 extends: bench.yaml
 name: bench-soft-holder
 
+base:
+  held_pose: {xyz: [0.0, 0.0, 0.0], rotation: {rpy: [0.17, 0.0, -0.26]}}
+
 twin:
-  holder: {xyz: [0.0, 0.0, 0.0], rotation: {rpy: [0.17, 0.0, -0.26]}}
   release:
     linear_momentum: [0.0, 0.0, 0.01]           # N s: about 1.3 cm/s upward
     angular_momentum: [0.0005, 0.0, -0.0010]    # N m s about the base's com

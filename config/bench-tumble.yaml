@@ -7,8 +7,10 @@
 extends: bench.yaml
 name: bench-tumble
 
+base:
+  held_pose: {xyz: [0.0, 0.0, 0.0], rotation: {rpy: [0.0, 0.17, -0.3]}}
+
 twin:
-  holder: {xyz: [0.0, 0.0, 0.0], rotation: {rpy: [0.0, 0.17, -0.3]}}
   release:
     linear_momentum: [0.0, 0.0, 0.0]
     angular_momentum: [0.0, 0.0012, -0.0007]    # N m s about the base's com

@@ -33,7 +33,7 @@ def mock_rig():
 @pytest.fixture(scope="module")
 def result(mock_rig):
     rig, cams = mock_rig
-    return coverage(cams, marks_from_rig(rig), rig.twin.holder.xyz, samples=2000, noise_px=0.3, seed=0)
+    return coverage(cams, marks_from_rig(rig), rig.base.held_pose.xyz, samples=2000, noise_px=0.3, seed=0)
 
 
 def test_ordering_stereo_nonstereo_joint(result) -> None:
@@ -52,7 +52,7 @@ def test_ordering_stereo_nonstereo_joint(result) -> None:
 
 def test_errors_scale_with_pixel_noise(mock_rig, result) -> None:
     rig, cams = mock_rig
-    r2 = coverage(cams, marks_from_rig(rig), rig.twin.holder.xyz, samples=2000, noise_px=0.6, seed=0)
+    r2 = coverage(cams, marks_from_rig(rig), rig.base.held_pose.xyz, samples=2000, noise_px=0.6, seed=0)
     for m in ("stereo", "nonstereo", "joint"):
         assert np.array_equal(r2.covered[m], result.covered[m])
         assert r2.median_errors(m)[0] == pytest.approx(2 * result.median_errors(m)[0], rel=1e-9)
@@ -61,9 +61,9 @@ def test_errors_scale_with_pixel_noise(mock_rig, result) -> None:
 def test_box_of_positions_and_strict_condition(mock_rig, result) -> None:
     rig, cams = mock_rig
     marks = marks_from_rig(rig)
-    boxed = coverage(cams, marks, rig.twin.holder.xyz, samples=300, box=(0.2, 0.2, 0.2), seed=1)
+    boxed = coverage(cams, marks, rig.base.held_pose.xyz, samples=300, box=(0.2, 0.2, 0.2), seed=1)
     assert np.ptp(boxed.x, axis=0) == pytest.approx([0.2, 0.2, 0.2], abs=0.01)
-    strict = coverage(cams, marks, rig.twin.holder.xyz, samples=2000, cond_max=1.0 + 1e-9, seed=0)
+    strict = coverage(cams, marks, rig.base.held_pose.xyz, samples=2000, cond_max=1.0 + 1e-9, seed=0)
     assert strict.fraction("joint") == 0.0  # no Jacobian is perfectly conditioned
     assert strict.fraction("stereo") == result.fraction("stereo")
 

@@ -45,7 +45,7 @@ def write_synthetic_log(directory: Path, seconds: float = 2.0) -> tuple[Path, di
     cams = load_calibration(rig.calibration)
     names = rig.joint_names
     marks = {m.name: (np.array(m.position), m.cameras) for m in rig.base.marks}
-    x0 = np.array(rig.twin.holder.xyz)
+    x0 = np.array(rig.base.held_pose.xyz)
     rng = np.random.default_rng(0)
     w = TelemetryWriter(directory, rig.name, rig_text=yaml.safe_dump(rig_dict),
                         calibration_text=Path(rig.calibration).read_text(), flush_interval=0.1)

@@ -66,11 +66,11 @@ def run(args: argparse.Namespace) -> int:
     cams = load_calibration(rig.calibration)
     noise = args.noise if args.noise is not None else rig.pose.pixel_sigma
     try:
-        res = coverage(cams, marks_from_rig(rig), rig.twin.holder.xyz, samples=args.samples, box=args.box,
+        res = coverage(cams, marks_from_rig(rig), rig.base.held_pose.xyz, samples=args.samples, box=args.box,
                        noise_px=noise, cond_max=args.cond, max_angle_deg=args.max_angle, seed=args.seed)
     except ValueError as e:
         raise UsageError(f"{args.rig}: {e}") from None
-    centre = ", ".join(f"{v:g}" for v in rig.twin.holder.xyz)
+    centre = ", ".join(f"{v:g}" for v in rig.base.held_pose.xyz)
     box = ", ".join(f"{v:g}" for v in args.box)
     print(f"rig {rig.name}: {args.samples} attitudes uniform over SO(3) (seed {args.seed}) at [{centre}] m"
           + (f" in a box [{box}] m" if any(args.box) else "")

@@ -72,6 +72,8 @@ class BaseCfg(MassCfg):
 
     size: Vec3 = Field((0.1, 0.1, 0.1), description="box extent along the base axes, m (twin and occlusion)")
     marks: list[MarkCfg] = Field(min_length=3)
+    held_pose: Frame = Field(Frame(), description="base pose in the holder, rack frame: the loop looks for the "
+                                                  "marks there at the start, the twin holds the base there")
 
 
 class LinkCfg(MassCfg):
@@ -225,7 +227,6 @@ class TwinCfg(Strict):
     timestep: Positive = Field(0.001, le=0.01, description="physics step, s")
     integrator: Literal["RK4", "implicitfast"] = Field("RK4", description="MuJoCo integrator")
     gravity: Real = Field(9.81, description="before drop-start, m/s^2 along -z of the rack")
-    holder: Frame = Field(Frame(), description="base pose while held, rack frame")
     holder_timeconst: Positive = Field(0.005, description="stiffness of the holder weld as a time constant, s")
     drop_start: NonNegative = Field(1.0, description="drop-start fires this long after arming, s")
     release_delay: NonNegative = Field(0.03, description="holder opens this long after it is commanded, s")

@@ -223,7 +223,7 @@ class DropLoop:
 
     def _initialise(self) -> Pose:
         """Find the marks on the held robot, start the windows; returns the first (joint) pose."""
-        h = self.rig.twin.holder
+        h = self.rig.base.held_pose
         R0, t0 = h.rotation.as_matrix(), np.array(h.xyz, float)
         end = self.clock.now() + INIT_TIMEOUT
         last_err = "no frame"
@@ -248,7 +248,7 @@ class DropLoop:
                 return pose
             last_err = m.pose_errors.get("joint", "no pose")
         raise DeviceError(f"could not find the base marks on the held robot within {INIT_TIMEOUT:g} s "
-                          f"({last_err}); check the cameras, the lighting and rig.twin.holder (the held pose)")
+                          f"({last_err}); check the cameras, the lighting and base.held_pose in the rig")
 
     # -------------------------------------------------------------------------- run
 

@@ -39,7 +39,7 @@ def mjcf(rig: Rig) -> str:
     """MJCF XML text of the rig's robot, holder and target."""
     tw = rig.twin
     base = rig.base
-    holder_R = tw.holder.rotation.as_matrix()
+    holder_R = rig.base.held_pose.rotation.as_matrix()
     lines = [
         '<mujoco model="jamicbot-twin">',
         '  <compiler angle="radian" autolimits="true"/>',
@@ -52,7 +52,7 @@ def mjcf(rig: Rig) -> str:
     if rig.target.position is not None:
         lines.append(f'    <site name="target" pos="{_v(rig.target.position)}" size="0.005"/>')
     lines += [
-        f'    <body name="base" pos="{_v(tw.holder.xyz)}" quat="{_v(_quat(holder_R))}">',
+        f'    <body name="base" pos="{_v(rig.base.held_pose.xyz)}" quat="{_v(_quat(holder_R))}">',
         '      <freejoint name="base"/>',
         '      ' + _inertial(base.mass, base.com, base.inertia),
         f'      <geom name="base" type="box" size="{_v(np.asarray(base.size) / 2)}" rgba="0.7 0.7 0.75 1"/>',

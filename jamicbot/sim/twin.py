@@ -5,7 +5,7 @@ run on the wall clock and one on a virtual clock share one code path: the twin i
 clock says. Times are seconds on that clock; the rack frame is the world frame (z up).
 
 Sequence: until drop-start the rack has gravity (``rig.twin.gravity`` along -z) and the holder
-(a weld to the world at ``rig.twin.holder``) carries the base; from drop-start there is no
+(a weld to the world at ``rig.base.held_pose``) carries the base; from drop-start there is no
 gravity; ``rig.twin.release_delay`` after the release command the weld goes and the base's
 velocity is set so that the whole robot's momentum (base plus arm, the joint rates unchanged)
 equals ``rig.twin.release`` (linear momentum, and angular momentum about the base's centre of
