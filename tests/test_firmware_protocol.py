@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -116,10 +118,8 @@ def test_fuzz_decoder_regains_sync_within_one_frame(garbage, msgs):
 @settings(max_examples=100, deadline=None)
 @given(data=st.binary(max_size=120))
 def test_fuzz_decode_raises_only_protocol_errors(data):
-    try:
+    with contextlib.suppress(ProtocolError):  # anything else fails the test
         fp.decode(data)
-    except ProtocolError:
-        pass
     fp.Decoder().feed(data)
 
 

@@ -226,15 +226,7 @@ class TelemetryWriter:
             self._known_topics.add(topic)
         if self._closing:
             raise TelemetryError(f"{self.path}: log() after close()")
-        q = self._queue
-        q.append((topic, t, message))
-        if t > self._last_t:
-            self._last_t = t
-        n = len(q)
-        if n > self._high_water:
-            self._high_water = n
-        if self._idle:
-            self._wake.set()
+        self._push(topic, t, message)
 
     def log_image(self, t: float, image: np.ndarray) -> bool:
         """Queue the canvas (uint8, HxW grey or HxWx3 BGR) at run-clock time ``t`` (s).
@@ -253,8 +245,13 @@ class TelemetryWriter:
                 return False
             self._img_waiting += 1
             self._img_bytes += nbytes
+        self._push(IMAGE_TOPIC, t, image.copy())
+        return True
+
+    def _push(self, topic: str, t: float, payload: Any) -> None:
+        """Append to the writer's queue (never blocks) and wake the writer if it sleeps."""
         q = self._queue
-        q.append((IMAGE_TOPIC, t, image.copy()))
+        q.append((topic, t, payload))
         if t > self._last_t:
             self._last_t = t
         n = len(q)
@@ -262,7 +259,6 @@ class TelemetryWriter:
             self._high_water = n
         if self._idle:
             self._wake.set()
-        return True
 
     def close(self, summary: dict | None = None) -> Path:
         """Drain the queue, write ``summary`` on ``/summary``, finish the file; the log's path.
