@@ -235,6 +235,29 @@ def calibrate_stereo_points(corners: dict[str, Sequence], pattern: tuple[int, in
     rel = [(poses["right"][v][0] @ poses["left"][v][0].T, v) for v in both]
     R_rl = nearest_rotation(sum(r for r, _ in rel))
     t_rl = np.median([poses["right"][v][1] - R_rl @ poses["left"][v][1] for v in both], axis=0)
+    # OpenCV's stereoCalibrate on the corners both cameras saw gives the start of the joint
+    # refinement below (which also takes the views only one camera saw): it only goes down
+    # from there, so it ends no worse than OpenCV
+    common = [np.intersect1d(corners["left"][v][0], corners["right"][v][0]) for v in both]
+    if all(len(c) >= 4 for c in common):
+        def pick(cam: str, v: int, ids: np.ndarray) -> np.ndarray:
+            """The corners of view v with the given ids, in that order."""
+            i, uv = corners[cam][v]
+            row = {int(k): n for n, k in enumerate(i)}
+            return uv[[row[int(k)] for k in ids]].astype(np.float32)
+
+        Ks = {cam: _param_camera(intr[cam])[0] for cam in CAMERAS}
+        flags = cv2.CALIB_USE_INTRINSIC_GUESS | (cv2.CALIB_FIX_K3 if fix_k3 else 0)
+        crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+        _, K1, d1, K2, d2, R_rl, t_rl, _, _, rvs, tvs, _ = cv2.stereoCalibrateExtended(
+            [X[c].astype(np.float32) for c in common], [pick("left", v, c) for v, c in zip(both, common)],
+            [pick("right", v, c) for v, c in zip(both, common)], Ks["left"], intr["left"][4:9].copy(),
+            Ks["right"], intr["right"][4:9].copy(), image_size, None, None, flags=flags, criteria=crit)
+        t_rl = t_rl.ravel()
+        for cam, K, d in (("left", K1, d1), ("right", K2, d2)):
+            intr[cam] = np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], d.ravel()[:5]]
+        for v, r, t in zip(both, rvs, tvs):
+            poses["left"][v] = (cv2.Rodrigues(r)[0], t.ravel())
     # board poses in the left camera frame (from the right camera when the left missed it)
     board0 = []
     for v in range(nviews):

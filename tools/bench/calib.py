@@ -20,7 +20,7 @@ import time
 import cv2
 import numpy as np
 
-from jamicbot.geometry import triangulate
+from jamicbot.geometry import CameraModel, triangulate
 from jamicbot.geometry.board import board_points, calibrate_stereo_points, detect_chessboard
 from jamicbot.geometry.board_render import render_chessboard
 from jamicbot.geometry.example import example_board_views, example_cameras
@@ -90,12 +90,23 @@ def main() -> None:
                                               (640, 480), None, None, flags=cv2.CALIB_FIX_K3)
         cv[n] = (rms, K, d.ravel())
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
-    s_rms, K1, d1, K2, d2, R, T, *_ = cv2.stereoCalibrate(
+    s_rms_own, K1, d1, K2, d2, R, T, _, _, rvs, tvs, _ = cv2.stereoCalibrateExtended(
         [obj] * len(both), [cal["left"][v].astype(np.float32) for v in both],
         [cal["right"][v].astype(np.float32) for v in both], cv["left"][1], cv["left"][2], cv["right"][1],
-        cv["right"][2], (640, 480), flags=cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_K3, criteria=crit)
+        cv["right"][2], (640, 480), None, None, flags=cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_K3,
+        criteria=crit)
     t_cv = time.perf_counter() - t0
     d1, d2, T = d1.ravel(), d2.ravel(), T.ravel()
+    # OpenCV's solution scored like ours: float64 corners, the same projection and RMS formula
+    # (OpenCV's own figure is computed on the float32 copies it was given)
+    X64 = board_points(PATTERN, SQUARE)
+    sq = []
+    for v, rv, tv in zip(both, rvs, tvs):
+        Rb, tb = cv2.Rodrigues(rv)[0], tv.ravel()
+        for K, d, Rc, tc, n in ((K1, d1, Rb, tb, "left"), (K2, d2, R @ Rb, R @ tb + T, "right")):
+            uv = CameraModel(K, d, Rc, tc).project(X64)
+            sq.append(np.sum((uv - cal[n][v]) ** 2, axis=1))
+    s_rms = float(np.sqrt(np.mean(np.concatenate(sq))))
 
     # truth extrinsics (right <- left)
     R_true = truth["right"].R @ truth["left"].R.T
@@ -105,7 +116,8 @@ def main() -> None:
     ours_rms_all = res.rms_total_px
     print(f"\nreprojection RMS over all corners of all views (px): jamicbot {ours_rms_all:.8f} "
           f"(left {res.rms_px['left']:.4f}, right {res.rms_px['right']:.4f}); "
-          f"OpenCV stereoCalibrate {s_rms:.8f} (calibrateCamera alone: left {cv['left'][0]:.4f}, right {cv['right'][0]:.4f})")
+          f"OpenCV stereoCalibrate {s_rms:.8f} (its own figure on float32 corners {s_rms_own:.8f}; "
+          f"calibrateCamera alone: left {cv['left'][0]:.4f}, right {cv['right'][0]:.4f})")
     print(f"time: jamicbot {t_ours:.2f} s, OpenCV {t_cv:.2f} s")
     print(f"\n{'parameter error':28s} {'jamicbot':>12s} {'OpenCV':>12s}")
     for n, K, d in (("left", K1, d1), ("right", K2, d2)):
