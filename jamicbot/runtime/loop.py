@@ -22,6 +22,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +37,7 @@ from .perception import FrameMeasurement, Perception
 from .predict import PosePredictor
 from .preview import write_preview
 from .progress import Progress
+from .realtime import realtime
 from .record import RunRecord
 from .telemetry_bridge import LoopTelemetry
 
@@ -55,6 +57,7 @@ class LoopOptions:
     preview_every: float = 1.0  # wall seconds between preview images
     arm_timeout: float | None = None  # overrides rig.sequence.arm_timeout
     truth: Callable[[], object] | None = None  # the twin's ground truth, bench runs only
+    realtime: object | None = None  # the rig's RealtimeCfg to apply to the loop thread; None: none
 
 
 @dataclass
@@ -139,7 +142,8 @@ class DropLoop:
 
     def _event(self, kind: str, reason: str, frm: str | None = None, to: str | None = None) -> None:
         t = self.clock.now() - self.record.t0
-        (log.warning if kind == "fault" else log.info)("%s%s", f"{kind}: " if kind != "transition" else "", reason)
+        (log.warning if kind in ("fault", "realtime") else log.info)(
+            "%s%s", f"{kind}: " if kind != "transition" else "", reason)
         self.tel.event(t, kind, reason, frm, to)
         self.record.events.append({"t": t, "kind": kind, "from": frm, "to": to, "reason": reason})
 
@@ -255,6 +259,7 @@ class DropLoop:
     def run(self) -> RunRecord:
         """Open the devices, run the drop, bring everything to a safe state; returns the record."""
         old_handlers = self._install_signals()
+        stack = ExitStack()
         try:
             self._open_all()
             self.record.t0 = self.clock.now()
@@ -264,9 +269,15 @@ class DropLoop:
             self.predictor.update(self.clock.now(), pose.R, pose.t)
             self._write(self._q_cmd)
             self.law.reset(self._q_cmd)
+            # real-time settings for this thread only, now that the camera, device and log
+            # threads run: they keep normal scheduling and every CPU
+            if self.opt.realtime is not None:
+                rt = stack.enter_context(realtime(self.opt.realtime))
+                self.record.rt = {"applied": rt.applied, "warnings": rt.warnings}
+                for w in rt.warnings:
+                    self._event("realtime", w)
             self.seq.arm(self.clock.now())
             self._flush_transitions()
-            self.record.rt = self.tel.realtime_report
             while not self._finished():
                 self._cycle()
         except DeviceError as e:
@@ -276,6 +287,7 @@ class DropLoop:
                 self.seq.abort(self.clock.now(), str(e))
                 self._flush_transitions()
         finally:
+            stack.close()
             self._safe()
             self.progress.close()
             self._restore_signals(old_handlers)

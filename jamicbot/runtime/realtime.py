@@ -1,7 +1,8 @@
 """Real-time settings for the loop thread, where the system permits them.
 
 Each setting that cannot be applied (no privilege, no such CPU, not Linux) gives one warning
-line and the run goes on: a drop with normal scheduling beats no drop.
+line in the report (the loop logs it) and the run goes on: a drop with normal scheduling
+beats no drop.
 """
 
 from __future__ import annotations
@@ -37,17 +38,15 @@ def _munlockall() -> None:
 
 
 @contextmanager
-def realtime(cfg, enabled: bool = True):
-    """Apply ``cfg`` (the rig's RealtimeCfg) to this thread for the duration of the block.
+def realtime(cfg):
+    """Apply ``cfg`` (the rig's RealtimeCfg) to the calling thread for the duration of the block
+    (threads started inside it would inherit the policy and affinity: start them first).
 
     Yields a RealtimeReport. The scheduling policy and affinity are restored afterwards, the
     memory unlocked and the garbage collector thawed.
     """
     rep = RealtimeReport()
     restore = []
-    if not enabled:
-        yield rep
-        return
     try:
         if cfg.cpu_affinity:
             try:
@@ -81,8 +80,6 @@ def realtime(cfg, enabled: bool = True):
             restore.append(gc.unfreeze)
             restore.append(gc.enable)
             rep.applied.append("garbage collector frozen")
-        for w in rep.warnings:
-            log.warning(w)
         yield rep
     finally:
         for undo in reversed(restore):

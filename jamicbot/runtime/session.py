@@ -20,7 +20,6 @@ from ..devices.registry import uses_twin
 from ..errors import UsageError
 from ..geometry import load_calibration
 from .loop import DropLoop, LoopOptions
-from .realtime import realtime
 from .record import RunRecord
 from .telemetry import TelemetryWriter
 from .telemetry_bridge import LoopTelemetry
@@ -86,8 +85,7 @@ def run_drop(rig, opts: RunOptions | None = None) -> RunRecord:
     devices = build_devices(rig, ctx)
     tel = _telemetry(rig, opts, rig.tracking.template)
     loop = DropLoop(rig, devices, cams, clock, tel, LoopOptions(
-        progress=opts.progress, preview=opts.preview, arm_timeout=opts.arm_timeout, truth=truth))
+        progress=opts.progress, preview=opts.preview, arm_timeout=opts.arm_timeout, truth=truth,
+        realtime=None if opts.fast else rig.realtime))
     cv2.setNumThreads(1)  # per-window OpenCV calls are tiny: a thread pool only adds jitter
-    with realtime(rig.realtime, enabled=not opts.fast) as rt:
-        tel.realtime_report = {"applied": rt.applied, "warnings": rt.warnings}
-        return loop.run()
+    return loop.run()

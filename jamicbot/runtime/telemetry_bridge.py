@@ -22,12 +22,10 @@ log = logging.getLogger("jamicbot.runtime.telemetry")
 class LoopTelemetry:
     """Messages of the drop loop; ``writer`` None logs nothing (telemetry disabled)."""
 
-    def __init__(self, writer: TelemetryWriter | None, image_every: int = 1, template: int = 16,
-                 realtime_report: dict | None = None) -> None:
+    def __init__(self, writer: TelemetryWriter | None, image_every: int = 1, template: int = 16) -> None:
         self.writer = writer
         self.image_every = image_every
         self.template = template
-        self.realtime_report = realtime_report
         self._t0 = 0.0
 
     @property
