@@ -126,8 +126,8 @@ class RunRecord:
         if "holder_release" in self.triggers:
             t_release = self.triggers["holder_release"]["t"]
         elif seq.t_release is not None:
-            t_release = seq.t_release - self.t0 + self.rig.twin.release_delay * 0
-        outcome = seq.outcome or ("aborted" if self.failure else "aborted")
+            t_release = seq.t_release - self.t0  # no confirm input: the command time
+        outcome = seq.outcome or "aborted"  # a run that failed before the sequence could end
         s: dict[str, Any] = {
             "rig": self.rig.name,
             "outcome": outcome,
