@@ -118,6 +118,8 @@ class TrackingCfg(Strict):
     search: int = Field(24, ge=2, le=256, description="search distance either way, px")
     min_score: float = Field(0.6, ge=0.0, le=1.0, description="correlation score below which a window is lost")
     layout: Literal["full", "scaled"] = Field("full", description="quadrant canvas: full-resolution or hardware-scaled")
+    gate: Positive = Field(20.0, description="a window starts on a detected dot only this close to where its mark "
+                                             "is expected, px (at the start: from base.held_pose)")
 
 
 POSE_METHODS = ("joint", "stereo", "nonstereo", "stereo-linear", "nonstereo-linear")

@@ -21,7 +21,6 @@ from ..geometry import CameraModel, Observation, Pose, PoseError, estimate_pose,
 from ..vision import QuadLayout, Track, WindowTracker, associate, detect_dots
 
 MAX_VIEW_ANGLE = np.radians(75.0)  # a mark counts as visible up to this angle off its face normal
-GATE_PX = 30.0  # association gate when windows start on detected dots, camera px
 ADD_EVERY = 6  # frames between attempts to start windows on marks that came into view
 
 
@@ -126,6 +125,7 @@ class Perception:
         self.record = [m for m in dict.fromkeys(["stereo", "nonstereo", "joint", *rig.pose.record]) if m != self.method]
         self.pixel_sigma = rig.pose.pixel_sigma
         self.margin = tr.template / 2 + 1
+        self.gate = tr.gate
         self._frame_no = 0
         self._last: dict[str, Pose] = {}  # each method's last pose
         self._expected: dict[tuple[str, str], np.ndarray] = {}  # marks expected in view this frame
@@ -150,7 +150,7 @@ class Perception:
                 continue
             if roi:  # look only around each expected mark
                 dots = []
-                r = int(GATE_PX)
+                r = int(self.gate)
                 for u, v in exp.values():
                     x0, y0 = max(int(u) - r, 0), max(int(v) - r, 0)
                     patch = img[y0:int(v) + r + 1, x0:int(u) + r + 1]
@@ -158,7 +158,7 @@ class Perception:
                         dots += [(d.uv[0] + x0, d.uv[1] + y0) for d in detect_dots(patch)]
             else:
                 dots = [d.uv for d in detect_dots(img)]
-            match = associate(dots, exp, GATE_PX)
+            match = associate(dots, exp, self.gate)
             for mark, uv in match.matches.items():
                 name = self.key(cam, mark)
                 try:
