@@ -308,23 +308,19 @@ class _Eval:
 
     def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
         Ra = o.a @ R.T
-        n = len(Ra)
-        # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
-        S = np.zeros((n, 9))
-        S[:, _SKEW_DST] = Ra[:, _SKEW_SRC] * _SKEW_SIGN
-        S = S.reshape(n, 3, 3)
         if sc.has_rational or sc.has_skew:
+            n = len(Ra)
+            # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
+            S = np.zeros((n, 9))
+            S[:, _SKEW_DST] = Ra[:, _SKEW_SRC] * _SKEW_SIGN
             pr, self.z, D = sc.project(Ra + t, jacobian=True)
             self.r = pr - o.uv
             J = np.empty((n, 2, 6))
             J[:, :, :3] = D
-            J[:, :, 3:] = np.matmul(D, S)
+            J[:, :, 3:] = np.matmul(D, S.reshape(n, 3, 3))
             self.J = J
         else:
-            # camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6); the Rc half is fixed per frame
-            G = sc.G
-            G[:, :, 3:] = np.matmul(sc.R, S)
-            self._fused(o, sc, Ra + t, G)
+            self._fused(o, sc, Ra, t)
         self._weights(huber_px)
 
     def _weights(self, huber_px: float | None) -> None:
@@ -347,23 +343,31 @@ class _Eval:
         self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
         self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
 
-    def _fused(self, o: "_Obs", sc: StackedCameras, Xw: np.ndarray, G: np.ndarray) -> None:
+    def _fused(self, o: "_Obs", sc: StackedCameras, Ra: np.ndarray, t: np.ndarray) -> None:
         """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion, in
         vector form over (x, y): xy_d = xy (rad + 2 s) + q r2 with q = (p2, p1), s = q . xy;
-        d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2."""
-        Xc = np.matmul(sc.R, Xw[:, :, None])[:, :, 0] + sc.t
+        d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2.
+
+        Camera frame: dXc/d(t, w) = G = [Rc | -Rc [Ra]x], whose rotation half is one stacked
+        product Ra . C (C: Rc times the three skew generators, fixed per frame); then
+        d(xy)/d(t, w) = (G[:2] - xy G[2]) / z."""
+        Xc = np.matmul(sc.R, (Ra + t)[:, :, None])[:, :, 0]
+        Xc += sc.t
         self.z = z = Xc[:, 2]
         iz = 1.0 / z
         xy = Xc[:, :2] * iz[:, None]
-        P = np.empty((len(z), 2, 3))
-        P[:, :, :2] = _EYE2
-        P[:, :, 2] = -xy
+        G = sc.G
+        G[:, :, 3:] = np.matmul(Ra[:, None, :], sc.C).reshape(-1, 3, 3)
+        K = G[:, :2, :] - xy[:, :, None] * G[:, 2:3, :]  # (M,2,6), times z
+        fz = sc.f * iz[:, None]
         if sc.has_dist:
-            r2 = (xy * xy).sum(axis=1)
+            xx = xy * xy
+            r2 = xx[:, 0] + xx[:, 1]
             rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
             drad2 = sc.k1x2 + r2 * (sc.k2x4 + sc.k3x6 * r2)
             if sc.has_tangential:
-                d = rad + 2.0 * (xy * sc.q).sum(axis=1)
+                qxy = xy * sc.q
+                d = rad + 2.0 * (qxy[:, 0] + qxy[:, 1])
                 xyd = xy * d[:, None] + sc.q * r2[:, None]
                 Jd = xy[:, :, None] * (drad2[:, None] * xy + sc.q2)[:, None, :] + sc.q2[:, :, None] * xy[:, None, :]
             else:
@@ -371,12 +375,12 @@ class _Eval:
                 xyd = xy * d[:, None]
                 Jd = xy[:, :, None] * (drad2[:, None] * xy)[:, None, :]
             Jd.reshape(-1, 4)[:, ::3] += d[:, None]
-            P = np.matmul(Jd, P)
+            Jd *= fz[:, :, None]
+            self.J = np.matmul(Jd, K)
         else:
             xyd = xy
+            self.J = K * fz[:, :, None]
         self.r = xyd * sc.f + o.off
-        # d(uv)/d(Xc) = f diag . Jd . [[1, 0, -x], [0, 1, -y]] / z ; then through G
-        self.J = np.matmul(P * (sc.f * iz[:, None])[:, :, None], G)
 
     def stepped(self, step: np.ndarray, huber_px: float | None) -> "_Eval":
         """The evaluation after a small step, to first order (r + J step; J and z kept):

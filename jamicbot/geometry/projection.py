@@ -13,12 +13,17 @@ import numpy as np
 
 from jamicbot.geometry.camera import CameraModel
 
+# [e_k]x for the unit vectors e_0, e_1, e_2 (3,3,3)
+_SKEW_GENERATORS = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]],
+                             [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
+                             [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)
+
 
 class StackedCameras:
     """Camera parameters gathered per observation row: index (M,) into cams."""
 
     __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "has_dist", "has_tangential", "has_rational", "has_skew")
+                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "C", "has_dist", "has_tangential", "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
         F = np.array([c._flat for c in cams])[np.asarray(index, dtype=int)]
@@ -31,9 +36,11 @@ class StackedCameras:
         self.q = F[:, 20:18:-1]  # (p2, p1)
         self.q2 = 2.0 * self.q
         self.k1x2, self.k2x4, self.k3x6 = 2.0 * self.k1, 4.0 * self.k2, 6.0 * self.k3
-        # buffer for [Rc | Rc S] of the pose Jacobian (pose.py); the Rc half is fixed
+        # buffer for [Rc | -Rc [Ra]x] of the pose Jacobian (pose.py); the Rc half is fixed, the
+        # other is Ra . C with C[:, k] = -Rc [e_k]x flattened (M,3,9)
         self.G = np.empty((len(F), 3, 6))
         self.G[:, :, :3] = self.R
+        self.C = -np.matmul(self.R[:, None, :, :], _SKEW_GENERATORS).reshape(-1, 3, 9)
         used = [cams[i] for i in set(np.asarray(index, dtype=int).tolist())]
         self.has_dist, self.has_tangential, self.has_rational, self.has_skew = (
             any(c._kinds[k] for c in used) for k in range(4))
