@@ -304,10 +304,11 @@ class _Eval:
     """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights at a
     pose; the Jacobian columns are d(uv)/d(t) and d(uv)/d(w) for R <- exp([w]x) R."""
 
-    __slots__ = ("r", "z", "J", "w", "cost")
+    __slots__ = ("r", "z", "J", "w", "cost", "H")
 
     def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
         Ra = o.a @ R.T
+        self.H = None
         if sc.has_rational or sc.has_skew:
             n = len(Ra)
             # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
@@ -389,13 +390,21 @@ class _Eval:
         ev.r = self.r + (self.J.reshape(-1, 6) @ step).reshape(-1, 2)
         ev.z, ev.J = self.z, self.J
         ev._weights(huber_px)
+        # same J and unit weights: the same normal matrix
+        ev.H = self.H if self.w is None and ev.w is None else None
         return ev
 
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
         """Weighted normal equations: H = J^T W J (6,6), g = J^T W r (6,)."""
         Jf = self.J.reshape(-1, 6)
         Jw = Jf if self.w is None else Jf * np.repeat(self.w, 2)[:, None]
-        return Jw.T @ Jf, Jw.T @ self.r.reshape(-1)
+        JwT = Jw.T
+        self.H = JwT @ Jf
+        return self.H, JwT @ self.r.reshape(-1)
+
+    def normal_matrix(self) -> np.ndarray:
+        """H = J^T W J (6,6), computed once."""
+        return self.normal()[0] if self.H is None else self.H
 
 
 def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
@@ -454,7 +463,7 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
     if ev.z.min() <= 0:
         bad = o.pairs()[int(np.argmin(ev.z))]
         raise PoseError(f"mark {bad[1]!r} is behind camera {bad[0]!r} at the solution")
-    H, _ = ev.normal()
+    H = ev.normal_matrix()
     d = np.sqrt(H.diagonal())
     if d.min() == 0:
         cond = np.inf

@@ -9,7 +9,7 @@ import numpy as np
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector w (3,) in radians (Rodrigues' formula)."""
-    x, y, z = (float(v) for v in w)
+    x, y, z = w.tolist() if type(w) is np.ndarray and w.shape == (3,) else (float(v) for v in w)
     th2 = x * x + y * y + z * z
     if th2 < 1e-16:
         a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
