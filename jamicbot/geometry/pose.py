@@ -46,7 +46,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from jamicbot.geometry.camera import CameraModel
-from jamicbot.geometry.projection import StackedCameras
+from jamicbot.geometry.projection import StackedCameras, camera_table
 from jamicbot.geometry.rotations import exp_so3, nearest_rotation
 from jamicbot.geometry.triangulation import triangulate
 
@@ -107,19 +107,22 @@ class _Obs:
         except ValueError:
             raise PoseError("every observation uv must be two pixel coordinates") from None
         keep = np.isfinite(uv).all(axis=1)
-        obs = [o for o, k in zip(observations, keep) if k]
+        if keep.all():
+            obs = list(observations)
+        else:
+            obs = [o for o, k in zip(observations, keep) if k]
+            uv = uv[keep]
         keys = {(o.camera, o.mark) for o in obs}
         if len(keys) != len(obs):
             raise PoseError("a mark is observed twice in the same camera")
         self.cam = np.array([cidx[o.camera] for o in obs], dtype=int)
         self.mark = [o.mark for o in obs]
-        self.uv = uv[keep]
+        self.uv = uv
         self.a = np.array([marks[m] for m in self.mark], dtype=float).reshape(-1, 3)
         self._offsets()
 
     def _offsets(self) -> None:
-        c = np.array([[cam.K[0, 2], cam.K[1, 2]] for cam in self.cams]).reshape(-1, 2)[self.cam]
-        self.off = c - self.uv  # (cx - u, cy - v)
+        self.off = camera_table(self.cams)[0][self.cam, 15:17] - self.uv  # (cx - u, cy - v)
 
     def subset(self, rows) -> "_Obs":
         o = object.__new__(_Obs)

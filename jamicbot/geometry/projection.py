@@ -19,6 +19,32 @@ _SKEW_GENERATORS = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]],
                              [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)
 
 
+_TABLES: dict[tuple[int, ...], tuple] = {}  # camera list (by identity) -> per-camera arrays
+_TABLES_MAX = 32
+
+
+def camera_table(cams: Sequence[CameraModel]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-camera arrays of a camera list: flat parameter rows F (N,25) (R(9) t(3) fx fy s cx
+    cy dist(8)), skew-generator products C (N,3,9) (C[:, k] = -R [e_k]x flattened) and the
+    distortion kinds (N,4) (any, tangential, rational, skew).
+
+    Kept per camera list (by identity; CameraModel is immutable and the list is held), so
+    a per-frame caller with the same cameras builds them once."""
+    key = tuple(map(id, cams))
+    hit = _TABLES.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], cams)):
+        return hit[1]
+    F = np.array([c._flat for c in cams], dtype=float).reshape(len(cams), 25)
+    C = -np.matmul(F[:, None, :9].reshape(-1, 1, 3, 3), _SKEW_GENERATORS).reshape(-1, 3, 9)
+    kinds = np.array([c._kinds for c in cams], dtype=bool).reshape(-1, 4)
+    for a in (F, C, kinds):
+        a.setflags(write=False)
+    if len(_TABLES) >= _TABLES_MAX:
+        _TABLES.clear()
+    _TABLES[key] = (tuple(cams), (F, C, kinds))
+    return F, C, kinds
+
+
 class StackedCameras:
     """Camera parameters gathered per observation row: index (M,) into cams."""
 
@@ -26,7 +52,9 @@ class StackedCameras:
                  "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "C", "has_dist", "has_tangential", "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
-        F = np.array([c._flat for c in cams])[np.asarray(index, dtype=int)]
+        index = np.asarray(index, dtype=int)
+        F0, C0, kinds = camera_table(cams)
+        F = F0[index]
         self.R = F[:, :9].reshape(-1, 3, 3)
         self.t = F[:, 9:12]
         self.fx, self.fy, self.s, self.cx, self.cy = F[:, 12], F[:, 13], F[:, 14], F[:, 15], F[:, 16]
@@ -40,10 +68,8 @@ class StackedCameras:
         # other is Ra . C with C[:, k] = -Rc [e_k]x flattened (M,3,9)
         self.G = np.empty((len(F), 3, 6))
         self.G[:, :, :3] = self.R
-        self.C = -np.matmul(self.R[:, None, :, :], _SKEW_GENERATORS).reshape(-1, 3, 9)
-        used = [cams[i] for i in set(np.asarray(index, dtype=int).tolist())]
-        self.has_dist, self.has_tangential, self.has_rational, self.has_skew = (
-            any(c._kinds[k] for c in used) for k in range(4))
+        self.C = C0[index]
+        self.has_dist, self.has_tangential, self.has_rational, self.has_skew = kinds[index].any(axis=0).tolist()
 
     def project(self, Xw: np.ndarray, jacobian: bool = False):
         """World points (M,3), one per row -> pixels (M,2), camera depth (M,), and with
