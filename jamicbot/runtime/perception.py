@@ -61,25 +61,30 @@ def expected_marks(cams: Mapping[str, CameraModel], book: MarkBook, R: np.ndarra
     X = book.positions @ R.T + t
     nrm = book.normals @ R.T
     cos_max = np.cos(max_angle)
+    names = book.names
     out: dict[tuple[str, str], np.ndarray] = {}
     for cam_name, idx in book.meant.items():
         cam = cams[cam_name]
         idx = np.asarray(idx)
-        to_cam = cam.center - X[idx]
+        Xi = X[idx]
+        to_cam = cam.center - Xi
         dist = np.linalg.norm(to_cam, axis=1)
         facing = np.einsum("ij,ij->i", nrm[idx], to_cam) > cos_max * dist
         if not facing.any():
             continue
         sel = idx[facing]
-        in_front = cam.depth(X[sel]) > 1e-3
-        sel = sel[in_front]
-        if not len(sel):
-            continue
-        uv = cam.project(X[sel])
+        Xs = Xi[facing]
+        in_front = Xs @ cam.R[2] + cam.t[2] > 1e-3  # camera depth
+        if not in_front.all():
+            sel, Xs = sel[in_front], Xs[in_front]
+            if not len(sel):
+                continue
+        uv = cam.project(Xs)
         w, h = cam.image_size
-        inside = (uv[:, 0] >= margin_px) & (uv[:, 0] <= w - 1 - margin_px) & (uv[:, 1] >= margin_px) & (uv[:, 1] <= h - 1 - margin_px)
-        for i, p in zip(sel[inside], uv[inside]):
-            out[(cam_name, book.names[i])] = p
+        umax, vmax = w - 1 - margin_px, h - 1 - margin_px
+        for i, p, (u, v) in zip(sel.tolist(), uv, uv.tolist()):
+            if margin_px <= u <= umax and margin_px <= v <= vmax:
+                out[(cam_name, names[i])] = p
     return out
 
 
