@@ -82,12 +82,16 @@ class _Window:
     frames_since_refresh: int = 0
 
 
-@dataclass(frozen=True)
 class _Match:
-    uv: tuple[float, float]
-    score: float
-    reason: str  # "" when the match is usable
-    contrast: float = 0.0  # correlation: matched patch std (grey levels)
+    """One matcher result (a plain slotted class: several are made per window per frame)."""
+
+    __slots__ = ("uv", "score", "reason", "contrast")
+
+    def __init__(self, uv: tuple[float, float], score: float, reason: str, contrast: float = 0.0) -> None:
+        self.uv = uv
+        self.score = score
+        self.reason = reason  # "" when the match is usable
+        self.contrast = contrast  # correlation: matched patch std (grey levels)
 
 
 def _as_grey(patch: np.ndarray) -> np.ndarray:
@@ -249,7 +253,7 @@ class WindowTracker:
         """
         image = _check_image(image)
         predictions = predictions or {}
-        unknown = set(predictions) - set(self._windows)
+        unknown = predictions.keys() - self._windows.keys()
         if unknown:
             raise ValueError(f"predictions for unknown windows: {sorted(unknown)}")
         out: dict[str, Track] = {}
@@ -312,16 +316,21 @@ class WindowTracker:
         """
         T = self.template
         h, w = image.shape[:2]
-        if not (math.isfinite(centre[0]) and math.isfinite(centre[1])):
+        cu, cv = centre
+        if not (math.isfinite(cu) and math.isfinite(cv)):
             return None
-        tx = int(round(centre[0] - self._half))
-        ty = int(round(centre[1] - self._half))
-        x0, y0 = tx - radius, ty - radius
-        x1, y1 = tx + radius + T, ty + radius + T
-        cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        x0 = int(round(cu - self._half)) - radius
+        y0 = int(round(cv - self._half)) - radius
+        x1, y1 = x0 + 2 * radius + T, y0 + 2 * radius + T
+        cx0 = x0 if x0 > 0 else 0
+        cy0 = y0 if y0 > 0 else 0
+        cx1 = x1 if x1 < w else w
+        cy1 = y1 if y1 < h else h
         if cx1 - cx0 < T + 2 or cy1 - cy0 < T + 2:
             return None
-        patch = _as_grey(image[cy0:cy1, cx0:cx1])
+        patch = image[cy0:cy1, cx0:cx1]
+        if patch.ndim == 3:
+            patch = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
         return cx0, cy0, patch, cx0 > x0, cy0 > y0, cx1 < x1, cy1 < y1
 
     def _border_reason(self, ix, iy, nx, ny, clip) -> str:
@@ -345,19 +354,19 @@ class WindowTracker:
         reg = self._region(image, centre, radius)
         if reg is None:
             return _Match(centre, 0.0, "leaves image")
-        x0, y0, patch, *clip = reg
+        x0, y0, patch = reg[:3]
         patch = patch.astype(np.float32)
         res = cv2.matchTemplate(patch, tmpl, cv2.TM_CCOEFF_NORMED)
         _, score, _, (ix, iy) = cv2.minMaxLoc(res)
         ny, nx = res.shape
-        reason = self._border_reason(ix, iy, nx, ny, clip)
-        if reason:
+        if not (0 < ix < nx - 1 and 0 < iy < ny - 1):  # on the search border
+            reason = self._border_reason(ix, iy, nx, ny, reg[3:])
             return _Match((x0 + ix + self._half, y0 + iy + self._half), score, reason)
         dx, dy = _subpixel_peak(res, ix, iy)
         T = self.template
         _, sd = cv2.meanStdDev(patch[iy : iy + T, ix : ix + T])
-        uv = (x0 + ix + dx + self._half, y0 + iy + dy + self._half)
-        return _Match(uv, float(score), "", float(sd[0, 0]))
+        half = self._half
+        return _Match((x0 + ix + dx + half, y0 + iy + dy + half), float(score), "", float(sd[0, 0]))
 
     def _centroid(self, image, centre, radius, ref_contrast: float | None) -> _Match:
         T = self.template
