@@ -369,16 +369,22 @@ class _Eval:
             r2 = xx[:, 0] + xx[:, 1]
             rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
             drad2 = sc.k1x2 + r2 * (sc.k2x4 + sc.k3x6 * r2)
+            # Jd = [xy | 2q | d e0 | d e1] @ [drad2 xy + 2q; xy; e0; e1], one stacked product
+            A, B = sc.jd_buffers()
             if sc.has_tangential:
-                qxy = xy * sc.q
-                d = rad + 2.0 * (qxy[:, 0] + qxy[:, 1])
+                qxy2 = xy * sc.q2
+                d = rad + (qxy2[:, 0] + qxy2[:, 1])
                 xyd = xy * d[:, None] + sc.q * r2[:, None]
-                Jd = xy[:, :, None] * (drad2[:, None] * xy + sc.q2)[:, None, :] + sc.q2[:, :, None] * xy[:, None, :]
+                B[:, 0, :] = drad2[:, None] * xy + sc.q2
             else:
                 d = rad
                 xyd = xy * d[:, None]
-                Jd = xy[:, :, None] * (drad2[:, None] * xy)[:, None, :]
-            Jd.reshape(-1, 4)[:, ::3] += d[:, None]
+                B[:, 0, :] = drad2[:, None] * xy
+            A[:, :, 0] = xy
+            A[:, 0, 2] = d
+            A[:, 1, 3] = d
+            B[:, 1, :] = xy
+            Jd = np.matmul(A, B)
             Jd *= fz[:, :, None]
             self.J = np.matmul(Jd, K)
         else:

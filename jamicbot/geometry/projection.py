@@ -49,7 +49,7 @@ class StackedCameras:
     """Camera parameters gathered per observation row: index (M,) into cams."""
 
     __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "C", "has_dist", "has_tangential", "has_rational", "has_skew")
+                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "C", "_jd", "has_dist", "has_tangential", "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
         index = np.asarray(index, dtype=int)
@@ -69,7 +69,21 @@ class StackedCameras:
         self.G = np.empty((len(F), 3, 6))
         self.G[:, :, :3] = self.R
         self.C = C0[index]
+        self._jd = None
         self.has_dist, self.has_tangential, self.has_rational, self.has_skew = kinds[index].any(axis=0).tolist()
+
+    def jd_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers A (M,2,4), B (M,4,2) for the distortion Jacobian as one stacked product
+        (pose.py): A[:, :, 1] = 2 (p2, p1) and the zeros of A[:, :, 2:], and B[:, 2:] = I
+        are set here; the caller fills the rest."""
+        if self._jd is None:
+            n = len(self.f)
+            A = np.zeros((n, 2, 4))
+            A[:, :, 1] = self.q2
+            B = np.zeros((n, 4, 2))
+            B[:, 2, 0] = B[:, 3, 1] = 1.0
+            self._jd = A, B
+        return self._jd
 
     def project(self, Xw: np.ndarray, jacobian: bool = False):
         """World points (M,3), one per row -> pixels (M,2), camera depth (M,), and with
