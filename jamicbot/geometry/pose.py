@@ -339,7 +339,8 @@ class _Eval:
         self.cost = cost
         if huber_px is None or cost <= huber_px * huber_px:
             return  # no single residual can exceed the Huber scale
-        e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+        rr = r * r
+        e2 = rr[:, 0] + rr[:, 1]
         if e2.max() <= huber_px * huber_px:
             return
         e = np.sqrt(e2)
@@ -477,7 +478,7 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
     if d.min() == 0:
         cond = np.inf
     else:
-        dd = np.outer(d, d)
+        dd = d[:, None] * d
         w, V = np.linalg.eigh(H / dd)
         cond = np.inf if w[0] <= 0 else w[-1] / w[0]
     if cond > COND_MAX:
