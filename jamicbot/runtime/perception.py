@@ -194,11 +194,12 @@ class Perception:
         names = set(self.tracker.names)
         regions = self.layout.regions
         for (cam, mark), uv in exp.items():
-            k = self.key(cam, mark)
+            k = f"{cam}/{mark}"  # self.key, inlined
             if k in names:  # to_canvas, inlined: this runs for every window every frame
                 reg = regions[cam]
                 sx, sy = reg.scale
-                preds[k] = (reg.x + (uv[0] + 0.5) * sx - 0.5, reg.y + (uv[1] + 0.5) * sy - 0.5)
+                u, v = uv.tolist()
+                preds[k] = (reg.x + (u + 0.5) * sx - 0.5, reg.y + (v + 0.5) * sy - 0.5)
         return preds, exp
 
     def _camera_uv(self, camera: str, uv_canvas: tuple[float, float]) -> np.ndarray:
