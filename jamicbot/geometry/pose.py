@@ -46,7 +46,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from jamicbot.geometry.camera import CameraModel
-from jamicbot.geometry.projection import StackedCameras
+from jamicbot.geometry.projection import StackedCameras, camera_table
 from jamicbot.geometry.rotations import exp_so3, nearest_rotation
 from jamicbot.geometry.triangulation import triangulate
 
@@ -107,19 +107,22 @@ class _Obs:
         except ValueError:
             raise PoseError("every observation uv must be two pixel coordinates") from None
         keep = np.isfinite(uv).all(axis=1)
-        obs = [o for o, k in zip(observations, keep) if k]
+        if keep.all():
+            obs = list(observations)
+        else:
+            obs = [o for o, k in zip(observations, keep) if k]
+            uv = uv[keep]
         keys = {(o.camera, o.mark) for o in obs}
         if len(keys) != len(obs):
             raise PoseError("a mark is observed twice in the same camera")
         self.cam = np.array([cidx[o.camera] for o in obs], dtype=int)
         self.mark = [o.mark for o in obs]
-        self.uv = uv[keep]
+        self.uv = uv
         self.a = np.array([marks[m] for m in self.mark], dtype=float).reshape(-1, 3)
         self._offsets()
 
     def _offsets(self) -> None:
-        c = np.array([[cam.K[0, 2], cam.K[1, 2]] for cam in self.cams]).reshape(-1, 2)[self.cam]
-        self.off = c - self.uv  # (cx - u, cy - v)
+        self.off = camera_table(self.cams)[0][self.cam, 15:17] - self.uv  # (cx - u, cy - v)
 
     def subset(self, rows) -> "_Obs":
         o = object.__new__(_Obs)
@@ -304,27 +307,24 @@ class _Eval:
     """Residuals (projected - observed, px), depths, Jacobian (M,2,6) and Huber weights at a
     pose; the Jacobian columns are d(uv)/d(t) and d(uv)/d(w) for R <- exp([w]x) R."""
 
-    __slots__ = ("r", "z", "J", "w", "cost")
+    __slots__ = ("r", "z", "J", "w", "cost", "H")
 
     def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
         Ra = o.a @ R.T
-        n = len(Ra)
-        # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
-        S = np.zeros((n, 9))
-        S[:, _SKEW_DST] = Ra[:, _SKEW_SRC] * _SKEW_SIGN
-        S = S.reshape(n, 3, 3)
+        self.H = None
         if sc.has_rational or sc.has_skew:
+            n = len(Ra)
+            # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
+            S = np.zeros((n, 9))
+            S[:, _SKEW_DST] = Ra[:, _SKEW_SRC] * _SKEW_SIGN
             pr, self.z, D = sc.project(Ra + t, jacobian=True)
             self.r = pr - o.uv
             J = np.empty((n, 2, 6))
             J[:, :, :3] = D
-            J[:, :, 3:] = np.matmul(D, S)
+            J[:, :, 3:] = np.matmul(D, S.reshape(n, 3, 3))
             self.J = J
         else:
-            # camera frame: G = Rc @ [I | -[Ra]x]  (M,3,6); the Rc half is fixed per frame
-            G = sc.G
-            G[:, :, 3:] = np.matmul(sc.R, S)
-            self._fused(o, sc, Ra + t, G)
+            self._fused(o, sc, Ra, t)
         self._weights(huber_px)
 
     def _weights(self, huber_px: float | None) -> None:
@@ -339,7 +339,8 @@ class _Eval:
         self.cost = cost
         if huber_px is None or cost <= huber_px * huber_px:
             return  # no single residual can exceed the Huber scale
-        e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+        rr = r * r
+        e2 = rr[:, 0] + rr[:, 1]
         if e2.max() <= huber_px * huber_px:
             return
         e = np.sqrt(e2)
@@ -347,36 +348,50 @@ class _Eval:
         self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
         self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
 
-    def _fused(self, o: "_Obs", sc: StackedCameras, Xw: np.ndarray, G: np.ndarray) -> None:
+    def _fused(self, o: "_Obs", sc: StackedCameras, Ra: np.ndarray, t: np.ndarray) -> None:
         """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion, in
         vector form over (x, y): xy_d = xy (rad + 2 s) + q r2 with q = (p2, p1), s = q . xy;
-        d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2."""
-        Xc = np.matmul(sc.R, Xw[:, :, None])[:, :, 0] + sc.t
+        d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2.
+
+        Camera frame: dXc/d(t, w) = G = [Rc | -Rc [Ra]x], whose rotation half is one stacked
+        product Ra . C (C: Rc times the three skew generators, fixed per frame); then
+        d(xy)/d(t, w) = (G[:2] - xy G[2]) / z."""
+        Xc = np.matmul(sc.R, (Ra + t)[:, :, None])[:, :, 0]
+        Xc += sc.t
         self.z = z = Xc[:, 2]
         iz = 1.0 / z
         xy = Xc[:, :2] * iz[:, None]
-        P = np.empty((len(z), 2, 3))
-        P[:, :, :2] = _EYE2
-        P[:, :, 2] = -xy
+        G = sc.G
+        G[:, :, 3:] = np.matmul(Ra[:, None, :], sc.C).reshape(-1, 3, 3)
+        K = G[:, :2, :] - xy[:, :, None] * G[:, 2:3, :]  # (M,2,6), times z
+        fz = sc.f * iz[:, None]
         if sc.has_dist:
-            r2 = (xy * xy).sum(axis=1)
+            xx = xy * xy
+            r2 = xx[:, 0] + xx[:, 1]
             rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
             drad2 = sc.k1x2 + r2 * (sc.k2x4 + sc.k3x6 * r2)
+            # Jd = [xy | 2q | d e0 | d e1] @ [drad2 xy + 2q; xy; e0; e1], one stacked product
+            A, B = sc.jd_buffers()
             if sc.has_tangential:
-                d = rad + 2.0 * (xy * sc.q).sum(axis=1)
+                qxy2 = xy * sc.q2
+                d = rad + (qxy2[:, 0] + qxy2[:, 1])
                 xyd = xy * d[:, None] + sc.q * r2[:, None]
-                Jd = xy[:, :, None] * (drad2[:, None] * xy + sc.q2)[:, None, :] + sc.q2[:, :, None] * xy[:, None, :]
+                B[:, 0, :] = drad2[:, None] * xy + sc.q2
             else:
                 d = rad
                 xyd = xy * d[:, None]
-                Jd = xy[:, :, None] * (drad2[:, None] * xy)[:, None, :]
-            Jd.reshape(-1, 4)[:, ::3] += d[:, None]
-            P = np.matmul(Jd, P)
+                B[:, 0, :] = drad2[:, None] * xy
+            A[:, :, 0] = xy
+            A[:, 0, 2] = d
+            A[:, 1, 3] = d
+            B[:, 1, :] = xy
+            Jd = np.matmul(A, B)
+            Jd *= fz[:, :, None]
+            self.J = np.matmul(Jd, K)
         else:
             xyd = xy
+            self.J = K * fz[:, :, None]
         self.r = xyd * sc.f + o.off
-        # d(uv)/d(Xc) = f diag . Jd . [[1, 0, -x], [0, 1, -y]] / z ; then through G
-        self.J = np.matmul(P * (sc.f * iz[:, None])[:, :, None], G)
 
     def stepped(self, step: np.ndarray, huber_px: float | None) -> "_Eval":
         """The evaluation after a small step, to first order (r + J step; J and z kept):
@@ -385,13 +400,21 @@ class _Eval:
         ev.r = self.r + (self.J.reshape(-1, 6) @ step).reshape(-1, 2)
         ev.z, ev.J = self.z, self.J
         ev._weights(huber_px)
+        # same J and unit weights: the same normal matrix
+        ev.H = self.H if self.w is None and ev.w is None else None
         return ev
 
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
         """Weighted normal equations: H = J^T W J (6,6), g = J^T W r (6,)."""
         Jf = self.J.reshape(-1, 6)
         Jw = Jf if self.w is None else Jf * np.repeat(self.w, 2)[:, None]
-        return Jw.T @ Jf, Jw.T @ self.r.reshape(-1)
+        JwT = Jw.T
+        self.H = JwT @ Jf
+        return self.H, JwT @ self.r.reshape(-1)
+
+    def normal_matrix(self) -> np.ndarray:
+        """H = J^T W J (6,6), computed once."""
+        return self.normal()[0] if self.H is None else self.H
 
 
 def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None,
@@ -450,12 +473,12 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
     if ev.z.min() <= 0:
         bad = o.pairs()[int(np.argmin(ev.z))]
         raise PoseError(f"mark {bad[1]!r} is behind camera {bad[0]!r} at the solution")
-    H, _ = ev.normal()
+    H = ev.normal_matrix()
     d = np.sqrt(H.diagonal())
     if d.min() == 0:
         cond = np.inf
     else:
-        dd = np.outer(d, d)
+        dd = d[:, None] * d
         w, V = np.linalg.eigh(H / dd)
         cond = np.inf if w[0] <= 0 else w[-1] / w[0]
     if cond > COND_MAX:

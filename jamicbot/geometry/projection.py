@@ -13,15 +13,48 @@ import numpy as np
 
 from jamicbot.geometry.camera import CameraModel
 
+# [e_k]x for the unit vectors e_0, e_1, e_2 (3,3,3)
+_SKEW_GENERATORS = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]],
+                             [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
+                             [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)
+
+
+_TABLES: dict[tuple[int, ...], tuple] = {}  # camera list (by identity) -> per-camera arrays
+_TABLES_MAX = 32
+
+
+def camera_table(cams: Sequence[CameraModel]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-camera arrays of a camera list: flat parameter rows F (N,25) (R(9) t(3) fx fy s cx
+    cy dist(8)), skew-generator products C (N,3,9) (C[:, k] = -R [e_k]x flattened) and the
+    distortion kinds (N,4) (any, tangential, rational, skew).
+
+    Kept per camera list (by identity; CameraModel is immutable and the list is held), so
+    a per-frame caller with the same cameras builds them once."""
+    key = tuple(map(id, cams))
+    hit = _TABLES.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], cams)):
+        return hit[1]
+    F = np.array([c._flat for c in cams], dtype=float).reshape(len(cams), 25)
+    C = -np.matmul(F[:, None, :9].reshape(-1, 1, 3, 3), _SKEW_GENERATORS).reshape(-1, 3, 9)
+    kinds = np.array([c._kinds for c in cams], dtype=bool).reshape(-1, 4)
+    for a in (F, C, kinds):
+        a.setflags(write=False)
+    if len(_TABLES) >= _TABLES_MAX:
+        _TABLES.clear()
+    _TABLES[key] = (tuple(cams), (F, C, kinds))
+    return F, C, kinds
+
 
 class StackedCameras:
     """Camera parameters gathered per observation row: index (M,) into cams."""
 
     __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "has_dist", "has_tangential", "has_rational", "has_skew")
+                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "C", "_jd", "has_dist", "has_tangential", "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
-        F = np.array([c._flat for c in cams])[np.asarray(index, dtype=int)]
+        index = np.asarray(index, dtype=int)
+        F0, C0, kinds = camera_table(cams)
+        F = F0[index]
         self.R = F[:, :9].reshape(-1, 3, 3)
         self.t = F[:, 9:12]
         self.fx, self.fy, self.s, self.cx, self.cy = F[:, 12], F[:, 13], F[:, 14], F[:, 15], F[:, 16]
@@ -31,12 +64,26 @@ class StackedCameras:
         self.q = F[:, 20:18:-1]  # (p2, p1)
         self.q2 = 2.0 * self.q
         self.k1x2, self.k2x4, self.k3x6 = 2.0 * self.k1, 4.0 * self.k2, 6.0 * self.k3
-        # buffer for [Rc | Rc S] of the pose Jacobian (pose.py); the Rc half is fixed
+        # buffer for [Rc | -Rc [Ra]x] of the pose Jacobian (pose.py); the Rc half is fixed, the
+        # other is Ra . C with C[:, k] = -Rc [e_k]x flattened (M,3,9)
         self.G = np.empty((len(F), 3, 6))
         self.G[:, :, :3] = self.R
-        used = [cams[i] for i in set(np.asarray(index, dtype=int).tolist())]
-        self.has_dist, self.has_tangential, self.has_rational, self.has_skew = (
-            any(c._kinds[k] for c in used) for k in range(4))
+        self.C = C0[index]
+        self._jd = None
+        self.has_dist, self.has_tangential, self.has_rational, self.has_skew = kinds[index].any(axis=0).tolist()
+
+    def jd_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers A (M,2,4), B (M,4,2) for the distortion Jacobian as one stacked product
+        (pose.py): A[:, :, 1] = 2 (p2, p1) and the zeros of A[:, :, 2:], and B[:, 2:] = I
+        are set here; the caller fills the rest."""
+        if self._jd is None:
+            n = len(self.f)
+            A = np.zeros((n, 2, 4))
+            A[:, :, 1] = self.q2
+            B = np.zeros((n, 4, 2))
+            B[:, 2, 0] = B[:, 3, 1] = 1.0
+            self._jd = A, B
+        return self._jd
 
     def project(self, Xw: np.ndarray, jacobian: bool = False):
         """World points (M,3), one per row -> pixels (M,2), camera depth (M,), and with

@@ -60,25 +60,30 @@ def expected_marks(cams: Mapping[str, CameraModel], book: MarkBook, R: np.ndarra
     X = book.positions @ R.T + t
     nrm = book.normals @ R.T
     cos_max = np.cos(max_angle)
+    names = book.names
     out: dict[tuple[str, str], np.ndarray] = {}
     for cam_name, idx in book.meant.items():
         cam = cams[cam_name]
         idx = np.asarray(idx)
-        to_cam = cam.center - X[idx]
+        Xi = X[idx]
+        to_cam = cam.center - Xi
         dist = np.linalg.norm(to_cam, axis=1)
         facing = np.einsum("ij,ij->i", nrm[idx], to_cam) > cos_max * dist
         if not facing.any():
             continue
         sel = idx[facing]
-        in_front = cam.depth(X[sel]) > 1e-3
-        sel = sel[in_front]
-        if not len(sel):
-            continue
-        uv = cam.project(X[sel])
+        Xs = Xi[facing]
+        in_front = Xs @ cam.R[2] + cam.t[2] > 1e-3  # camera depth
+        if not in_front.all():
+            sel, Xs = sel[in_front], Xs[in_front]
+            if not len(sel):
+                continue
+        uv = cam.project(Xs)
         w, h = cam.image_size
-        inside = (uv[:, 0] >= margin_px) & (uv[:, 0] <= w - 1 - margin_px) & (uv[:, 1] >= margin_px) & (uv[:, 1] <= h - 1 - margin_px)
-        for i, p in zip(sel[inside], uv[inside]):
-            out[(cam_name, book.names[i])] = p
+        umax, vmax = w - 1 - margin_px, h - 1 - margin_px
+        for i, p, (u, v) in zip(sel.tolist(), uv, uv.tolist()):
+            if margin_px <= u <= umax and margin_px <= v <= vmax:
+                out[(cam_name, names[i])] = p
     return out
 
 
@@ -189,11 +194,12 @@ class Perception:
         names = set(self.tracker.names)
         regions = self.layout.regions
         for (cam, mark), uv in exp.items():
-            k = self.key(cam, mark)
+            k = f"{cam}/{mark}"  # self.key, inlined
             if k in names:  # to_canvas, inlined: this runs for every window every frame
                 reg = regions[cam]
                 sx, sy = reg.scale
-                preds[k] = (reg.x + (uv[0] + 0.5) * sx - 0.5, reg.y + (uv[1] + 0.5) * sy - 0.5)
+                u, v = uv.tolist()
+                preds[k] = (reg.x + (u + 0.5) * sx - 0.5, reg.y + (v + 0.5) * sy - 0.5)
         return preds, exp
 
     def _camera_uv(self, camera: str, uv_canvas: tuple[float, float]) -> np.ndarray:
