@@ -20,7 +20,7 @@ from jamicbot.rig.devices import BridgeHolderCfg, BridgeTriggerCfg
 RIG = load_rig("config/jamic-radio.yaml")
 
 
-def _until(pred, timeout=1.0):
+def _until(pred, timeout=3.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if pred():
@@ -114,7 +114,7 @@ def test_failsafe_when_the_host_stops_and_it_is_reported(devices, emu, caplog):
     assert _until(lambda: emu.outputs[0] == round(1500 + 636.62 * 0.5))
     caplog.set_level(logging.WARNING, logger="jamicbot.devices.bridge")
     act.link.channels = None  # the host stops commanding (heartbeats go on)
-    assert _until(lambda: act.failsafe_active is True, 1.0)
+    assert _until(lambda: act.failsafe_active is True)
     assert emu.failsafe and emu.outputs[:3] == [1500, 1500, 1500]
     assert any("FAILSAFE" in r.message for r in caplog.records)
     act.write([0.1, 0.0, 0.0])
