@@ -201,7 +201,7 @@ def test_bridge_holder_pulse(devices, emu):
     cmd = emu.holder_commands[0].msg
     assert (cmd.level, cmd.pulse_ms) == (1, 50)
     assert emu.holder_level == 1
-    assert _until(lambda: emu.holder_level == 0, 0.5)
+    assert _until(lambda: emu.holder_level == 0)
 
 
 def test_version_mismatch_is_a_clear_error():

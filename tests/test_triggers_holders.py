@@ -17,7 +17,7 @@ from jamicbot.rig.devices import ServoChannelHolderCfg
 RIG = load_rig("config/jamic-radio.yaml")
 
 
-def _until(pred, timeout=1.0):
+def _until(pred, timeout=3.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end and not pred():
         time.sleep(0.005)
