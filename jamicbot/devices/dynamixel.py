@@ -141,15 +141,8 @@ class DynamixelBus(SerialServoBus):
         super().__init__(name, joints, port, baud, clock=clock, **kw)
 
     @classmethod
-    def from_config(cls, cfg, ctx, name: str) -> "DynamixelBus":
-        bus = cls(
-            name, JointMap.from_rig(cfg, ctx.rig.arm), cfg.port, cfg.baud, protocol=cfg.protocol,
-            retries=cfg.retries, timeout=cfg.timeout, profile_velocity=cfg.profile_velocity,
-            profile_acceleration=cfg.profile_acceleration, on_disable=cfg.on_disable, model=cfg.model,
-            operating_mode=cfg.operating_mode, clock=ctx.clock,
-        )
-        ctx.shared["actuator"] = bus
-        return bus
+    def _vendor_options(cls, cfg) -> dict:
+        return {"protocol": cfg.protocol, "operating_mode": cfg.operating_mode}
 
     # -- SDK factories -------------------------------------------------------------------------
 

@@ -125,15 +125,8 @@ class FeetechBus(SerialServoBus):
         super().__init__(name, joints, port, baud, clock=clock, **kw)
 
     @classmethod
-    def from_config(cls, cfg, ctx, name: str) -> "FeetechBus":
-        bus = cls(
-            name, JointMap.from_rig(cfg, ctx.rig.arm), cfg.port, cfg.baud, series=cfg.series,
-            retries=cfg.retries, timeout=cfg.timeout, profile_velocity=cfg.profile_velocity,
-            profile_acceleration=cfg.profile_acceleration, on_disable=cfg.on_disable, model=cfg.model,
-            clock=ctx.clock,
-        )
-        ctx.shared["actuator"] = bus
-        return bus
+    def _vendor_options(cls, cfg) -> dict:
+        return {"series": cfg.series}
 
     # -- SDK factories (never scs.PacketHandler(end): it would set the byte order process-wide)
 

@@ -327,6 +327,25 @@ class SerialServoBus(JointActuator):
     # the SDK's result codes for success, no status packet, a corrupt status packet
     COMM_CODES: ClassVar[tuple[int, int, int]]
 
+    @classmethod
+    def from_config(cls, cfg, ctx, name: str) -> "SerialServoBus":
+        """Build from the rig's actuator section (``cfg``: the shared serial-bus settings plus
+        the vendor's, see ``_vendor_options``); the bus is ``ctx.shared["actuator"]`` for a
+        holder servo on the same bus."""
+        bus = cls(
+            name, JointMap.from_rig(cfg, ctx.rig.arm), cfg.port, cfg.baud, retries=cfg.retries,
+            timeout=cfg.timeout, profile_velocity=cfg.profile_velocity,
+            profile_acceleration=cfg.profile_acceleration, on_disable=cfg.on_disable, model=cfg.model,
+            clock=ctx.clock, **cls._vendor_options(cfg),
+        )
+        ctx.shared["actuator"] = bus
+        return bus
+
+    @classmethod
+    def _vendor_options(cls, cfg) -> dict:
+        """Constructor keywords the vendor's rig settings add."""
+        return {}
+
     def _comm_kind(self, result: int) -> Literal["ok", "timeout", "corrupt", "other"]:
         ok, timeout, corrupt = self.COMM_CODES
         return "ok" if result == ok else "timeout" if result == timeout else "corrupt" if result == corrupt else "other"
