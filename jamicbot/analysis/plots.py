@@ -44,6 +44,18 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
+def _time_panels(fig: Figure, axes, labels: Sequence[str], evts: Sequence[Event], title: str) -> Figure:
+    """Label, grid and mark the events on stacked time panels; legend and title on the first."""
+    for i, (ax, lab) in enumerate(zip(axes, labels)):
+        ax.set_ylabel(lab)
+        _events(ax, evts, label=i == 0)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper left", fontsize=8, ncols=4)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
 def _colour(method: str) -> str:
     return METHOD_COLOURS.get(method, "tab:gray")
 
@@ -57,13 +69,7 @@ def base_position(path: Path, tracks: dict[str, PoseTrack], truth: PoseTrack | N
                 ax.plot(tr.t, tr.p[:, i] * 1e3, ".-", ms=2, lw=0.8, color=_colour(method), label=method)
         if truth is not None:
             ax.plot(truth.t, truth.p[:, i] * 1e3, "k--", lw=1.0, label="truth")
-        ax.set_ylabel(f"{axis} (mm)")
-        _events(ax, evts, label=i == 0)
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize=8, ncols=4)
-    axes[0].set_title("base position, rack frame")
-    axes[-1].set_xlabel("t (s)")
-    return _save(fig, path)
+    return _save(_time_panels(fig, axes, [f"{a} (mm)" for a in "xyz"], evts, "base position, rack frame"), path)
 
 
 def base_attitude(path: Path, tracks: dict[str, PoseTrack], truth: PoseTrack | None, evts: Sequence[Event]) -> Path:
@@ -78,14 +84,9 @@ def base_attitude(path: Path, tracks: dict[str, PoseTrack], truth: PoseTrack | N
         for i in range(3):
             axes[i].plot(tr.t, angles[:, i], ls, lw=0.9, color=colour, label=name)
         axes[3].plot(tr.t, np.degrees(rotation_angle_from(tr.R, ref)), ls, lw=0.9, color=colour, label=name)
-    for i, (ax, lab) in enumerate(zip(axes, ["roll (deg)", "pitch (deg)", "yaw (deg)", "turned (deg)"])):
-        ax.set_ylabel(lab)
-        _events(ax, evts, label=i == 0)
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize=8, ncols=4)
-    axes[0].set_title("base attitude (rotation angle measured from the first pose)")
-    axes[-1].set_xlabel("t (s)")
-    return _save(fig, path)
+    labels = ["roll (deg)", "pitch (deg)", "yaw (deg)", "turned (deg)"]
+    return _save(_time_panels(fig, axes, labels, evts, "base attitude (rotation angle measured from the first pose)"),
+                 path)
 
 
 def joints(path: Path, command: JointSeries | None, feedback: JointSeries | None, evts: Sequence[Event]) -> Path:

@@ -70,7 +70,20 @@ def request_line(gpiod: Any, chip_path: str, line: int | str, settings: Any, nam
     return req, offset
 
 
-class GpioTrigger(TriggerInput):
+class _LineOwner:
+    """Releases the line request on close (shared by the GPIO trigger and holder)."""
+
+    _req: Any
+
+    def _close(self) -> None:
+        if self._req is not None:
+            try:
+                self._req.release()
+            finally:
+                self._req = None
+
+
+class GpioTrigger(_LineOwner, TriggerInput):
     """A GPIO input line; the configured edge (in the line's active sense when ``active_low``) counts."""
 
     backend = "gpio"
@@ -108,13 +121,6 @@ class GpioTrigger(TriggerInput):
         g = _module(self._gpiod)
         self._g = g
         self._req, self.offset = request_line(g, self.chip, self.line, self._settings(g), self.name)
-
-    def _close(self) -> None:
-        if self._req is not None:
-            try:
-                self._req.release()
-            finally:
-                self._req = None
 
     def _read(self, timeout: float) -> list[Any]:
         try:
@@ -157,7 +163,7 @@ class GpioTrigger(TriggerInput):
                 f"{', active low' if self.active_low else ''}, {self.debounce_in} debounce {self.debounce * 1e3:g} ms")
 
 
-class GpioHolder(HolderOutput):
+class GpioHolder(_LineOwner, HolderOutput):
     """A GPIO output line: ``pulse`` mode drives it active for ``pulse`` s (ended by ``service()`` or a
     timer thread, whichever comes first); ``level`` mode drives it active and leaves it."""
 
@@ -218,13 +224,6 @@ class GpioHolder(HolderOutput):
             self._timer.cancel()
             self._timer = None
         self._end_pulse()
-
-    def _close(self) -> None:
-        if self._req is not None:
-            try:
-                self._req.release()
-            finally:
-                self._req = None
 
     def describe(self) -> str:
         what = f"{self.pulse * 1e3:.0f} ms pulse" if self.mode == "pulse" else "level"
