@@ -63,7 +63,7 @@ def _colour(method: str) -> str:
 def base_position(path: Path, tracks: dict[str, PoseTrack], truth: PoseTrack | None, evts: Sequence[Event]) -> Path:
     """Base position x, y, z (mm) against time, one line per pose method, truth dashed."""
     fig, axes = _figure(3)
-    for i, (ax, axis) in enumerate(zip(axes, "xyz")):
+    for i, ax in enumerate(axes):
         for method, tr in tracks.items():
             if len(tr):
                 ax.plot(tr.t, tr.p[:, i] * 1e3, ".-", ms=2, lw=0.8, color=_colour(method), label=method)

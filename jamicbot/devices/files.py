@@ -79,9 +79,7 @@ class ImageFilesCamera(PacedCamera):
 
     @classmethod
     def from_config(cls, cfg, ctx, name: str) -> "ImageFilesCamera":
-        base = Path(ctx.rig.source).parent if getattr(ctx.rig, "source", None) else Path(".")
-        pattern = cfg.glob if Path(cfg.glob).is_absolute() else str(base / cfg.glob)
-        return cls(name, pattern, cfg.width, cfg.height, cfg.fps, cfg.loop, cfg.grey, ctx.clock)
+        return cls(name, ctx.resolve(cfg.glob), cfg.width, cfg.height, cfg.fps, cfg.loop, cfg.grey, ctx.clock)
 
     def _open(self) -> None:
         self.files = sorted(globmod.glob(self.pattern))

@@ -17,7 +17,6 @@ from __future__ import annotations
 import glob as globmod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -109,8 +108,7 @@ class MockCamera(FaultInjector, PacedCamera):
     def from_config(cls, cfg, ctx, name: str) -> "MockCamera":
         images = []
         if cfg.glob:
-            base = Path(ctx.rig.source).parent if getattr(ctx.rig, "source", None) else Path(".")
-            files = sorted(globmod.glob(str(base / cfg.glob)))
+            files = sorted(globmod.glob(ctx.resolve(cfg.glob)))
             if not files:
                 raise DeviceNotFound(f"no images match {cfg.glob!r}", name)
             images = [cv2.imread(f, cv2.IMREAD_GRAYSCALE) for f in files]

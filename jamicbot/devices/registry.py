@@ -8,6 +8,7 @@ never imports an SDK or MuJoCo. Each backend class has
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 import logging
 from dataclasses import dataclass, field
 from typing import Any
@@ -71,6 +72,12 @@ class BuildContext:
     clock: Clock = field(default_factory=WallClock)
     twin: Any = None
     shared: dict[str, Any] = field(default_factory=dict)
+
+    def resolve(self, path: str) -> str:
+        """A path (or glob) from the rig file, relative to the rig file unless absolute."""
+        if Path(path).is_absolute() or getattr(self.rig, "source", None) is None:
+            return path
+        return str(Path(self.rig.source).parent / path)
 
 
 def backend_class(kind: str, name: str) -> type[Device]:

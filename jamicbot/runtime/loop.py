@@ -330,10 +330,8 @@ class DropLoop:
         else:
             captured = self.capture.miss() if self.seq.state is State.CAPTURE else False
         self.seq.tick(t, pose is not None, captured)
-        if self.seq.should_release_holder:
-            self._release_holder()
         if self.seq.t_release is not None and self.devices.holder.released_at is None:
-            self._release_holder()  # a failed release is retried every cycle
+            self._release_holder()  # once commanded; a failed release is retried every cycle
         self._service_holder()
         q = self._command(pose, m.target, q_meas)
         w_control = time.perf_counter()
