@@ -446,3 +446,67 @@ def test_a_paused_writer_starts_nothing_until_resumed(tmp_path: Path) -> None:
     path = w.close({"outcome": "captured"})
     reasons = [m.data["reason"] for m in read_log(path)["/events"]]
     assert reasons == [f"message {i}" for i in range(5)] + ["after", "last"]
+
+
+def test_inline_writer_writes_in_the_callers_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``inline=True`` (drops on the virtual clock): no thread; ``resume`` writes the queue, a
+    flush falls due by ``flush_interval``, ``close`` writes the rest and the summary; the file is
+    the threaded writer's."""
+    threads = threading.active_count()
+    flushes = []
+    fsync = telemetry.os.fsync
+    monkeypatch.setattr(telemetry.os, "fsync", lambda fd: (flushes.append(fd), fsync(fd)))
+    img = np.full((48, 128), 90, np.uint8)
+    w = TelemetryWriter(tmp_path, "inline", rig_text=RIG_TEXT, calibration_text=None, flush_interval=0.05,
+                        inline=True).start()
+    assert threading.active_count() == threads
+    _one_of_each(w, 0.0, img)
+    assert w.stats.messages_written == 0 and len(w._queue) == 14  # queued until the caller's section ends
+    w.pause(1.0)
+    w.resume()
+    assert w.stats.messages_written == 14 and not w._queue and w.stats.images_written == 1
+    assert len(flushes) == 1  # the header's only: no flush is due yet
+    time.sleep(0.06)
+    _one_of_each(w, 1 / 60, img)
+    w.resume()
+    assert len(flushes) == 2  # due: written and fsynced
+    assert sum(len(v) for v in read_log(w.path).messages.values()) == 28  # a crash now loses nothing
+    _one_of_each(w, 2 / 60, img)
+    path = w.close({"outcome": "captured"})
+    assert threading.active_count() == threads
+    log = read_log(path)
+    assert log.complete and log.summary == {"outcome": "captured"}
+    assert [m.t for m in log["/joints/command"]] == pytest.approx([0.0, 1 / 60, 2 / 60])
+    with open(path, "rb") as f:  # the indexed reader too
+        assert sum(1 for _ in make_reader(f).iter_messages()) == 3 * 14 + 1
+
+
+def test_inline_writer_after_a_write_failure(tmp_path: Path) -> None:
+    from .faults import FullDiskFile
+
+    files = []
+
+    def opener(path):
+        files.append(FullDiskFile(path, capacity=64_000))
+        return files[-1]
+
+    w = TelemetryWriter(tmp_path, "full", rig_text=RIG_TEXT, calibration_text=None, flush_interval=0.0001,
+                        opener=opener, inline=True).start()
+    img = np.random.default_rng(1).integers(0, 255, (120, 160), dtype=np.uint8)
+    i = 0
+    while w.error is None and i < 200:
+        w.log("/timing", i / 60, {"frame": i, "latency": 0.004, "deadline_miss": False})
+        w.log_image(i / 60, img)
+        w.resume()
+        i += 1
+    assert isinstance(w.error, OSError) and w.error.errno == 28
+    assert w.log_image(1e3, img) is False and w._img_waiting == 0
+    before = w.stats.messages_discarded
+    w.log("/timing", 1e3, {"frame": -1, "latency": 0.0, "deadline_miss": False})
+    w.resume()
+    assert w.stats.messages_discarded == before + 1 and not w._queue
+    with pytest.raises(TelemetryError, match="No space left"):
+        w.close({"outcome": "captured"})
+    log = read_log(w.path)
+    frames = [m.data["frame"] for m in log["/timing"]]
+    assert not log.complete and frames == list(range(len(frames))) and frames

@@ -58,7 +58,10 @@ def _telemetry(rig, opts: RunOptions, cams, truth: bool) -> LoopTelemetry:
         flush_interval=cfg.flush_interval, queue_size=cfg.queue_size, jpeg_quality=cfg.jpeg_quality,
         encoder=MessageEncoder(SceneModel.from_rig(rig, cams, truth)),
         topics=tuple(t for m in dict.fromkeys([rig.pose.method, *rig.pose.record])
-                     for t in (f"/pose/{m}", f"/pose/{m}/quality")))
+                     for t in (f"/pose/{m}", f"/pose/{m}/quality")),
+        # on the virtual clock the loop never waits: a writer thread would only take turns at the
+        # GIL with it (a measurement-mode drop took twice as long), so the loop writes each cycle
+        inline=opts.fast)
     try:
         writer.start()
     except TelemetryError as e:

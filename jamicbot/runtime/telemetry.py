@@ -169,7 +169,9 @@ class TelemetryWriter:
     so a live view started before the run advertises them all at once: foxglove-sdk 0.30 may
     refuse a subscription that races a channel's creation ("Unknown channel ID").
     ``opener(path)`` opens the file for writing (default ``open(path, "xb")``; tests inject
-    faulty files with it).
+    faulty files with it). ``inline=True`` starts no thread: the caller's ``resume`` (and
+    ``close``) write what is queued, in the caller's thread, for a caller that never waits (a
+    drop on the virtual clock), where a writer thread could only take turns at the GIL with it.
     """
 
     def __init__(
@@ -186,6 +188,7 @@ class TelemetryWriter:
         opener=None,
         encoder: schemas.MessageEncoder | None = None,
         topics: tuple[str, ...] = (),
+        inline: bool = False,
     ) -> None:
         if not flush_interval > 0:
             raise ValueError(f"flush_interval must be positive, got {flush_interval}")
@@ -223,6 +226,9 @@ class TelemetryWriter:
         self._pause_until = 0.0  # time.monotonic() at which a pause ends by itself
         self._closing = False
         self._closed = False
+        self._started = False
+        self.inline = bool(inline)
+        self._next_flush = 0.0  # inline: time.monotonic() of the next flush
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         # written by the writer thread only
@@ -250,8 +256,9 @@ class TelemetryWriter:
         return q
 
     def start(self) -> "TelemetryWriter":
-        """Create the file, write the header, attachments and channel records (fsynced), start the thread."""
-        if self._thread is not None:
+        """Create the file, write the header, attachments and channel records (fsynced), start the
+        thread (none when ``inline``)."""
+        if self._started:
             return self
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
@@ -286,8 +293,11 @@ class TelemetryWriter:
             "jpeg_quality": str(self.jpeg_quality),
         })
         self._flush()
-        self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
-        self._thread.start()
+        self._started = True
+        self._next_flush = time.monotonic() + self.flush_interval
+        if not self.inline:
+            self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
+            self._thread.start()
         return self
 
     def log(self, topic: str, t: float, message: dict) -> None:
@@ -346,12 +356,19 @@ class TelemetryWriter:
         """The caller enters its critical section: the writer thread starts nothing (no encoding,
         no write, no flush) until ``resume`` or for ``max_s`` seconds at most, so it neither takes
         the GIL from the caller nor competes for a core. Never blocks; what the thread is doing
-        at the call (one message at most) finishes first."""
+        at the call (one message at most) finishes first. Inline: nothing to hold."""
+        if self.inline:
+            return
         self._pause_until = time.monotonic() + max_s
         self._resumed.clear()
 
     def resume(self) -> None:
-        """The caller's critical section is over: the writer goes on with the queue."""
+        """The caller's critical section is over: the writer goes on with the queue (inline: the
+        queue is written now, in the caller's thread)."""
+        if self.inline:
+            if self._started and not self._closing:
+                self._drain()
+            return
         self._resumed.set()
 
     def close(self, summary: dict | None = None) -> Path:
@@ -362,15 +379,18 @@ class TelemetryWriter:
         """
         if self._closed:
             return self.path
-        if self._thread is None:
+        if not self._started:
             self.start()
         if summary is not None:
             self._queue.append((SUMMARY_TOPIC, self._last_t, summary))
         self._closing = True
-        self._resumed.set()
-        self._wake.set()
-        assert self._thread is not None
-        self._thread.join()
+        if self._thread is None:
+            self._drain()
+            self._finish()
+        else:
+            self._resumed.set()
+            self._wake.set()
+            self._thread.join()
         self._closed = True
         if self._error is not None:
             raise TelemetryError(f"{self.path}: writing the log failed: {self._error}") from self._error
@@ -487,6 +507,24 @@ class TelemetryWriter:
                 return
             self._resumed.wait(left)
 
+    def _take(self, topic: str, t: float, payload: Any) -> None:
+        """Write one queued item, or discard it after a failure."""
+        if self._error is not None:
+            self._discard(topic, payload)
+        else:
+            self._guarded(self._write, topic, t, payload)
+
+    def _drain(self) -> None:
+        """Inline: write everything queued, then flush when ``flush_interval`` has passed."""
+        q = self._queue
+        while q:
+            self._take(*q.popleft())
+        if self._error is not None:
+            self._dirty = False
+        if self._dirty and time.monotonic() >= self._next_flush:
+            self._guarded(self._flush)
+            self._next_flush = time.monotonic() + self.flush_interval
+
     def _run(self) -> None:
         q = self._queue
         next_flush = time.monotonic() + self.flush_interval
@@ -509,10 +547,9 @@ class TelemetryWriter:
                 self._idle = False
                 self._wake.clear()
                 continue
+            self._take(topic, t, payload)
             if self._error is not None:
-                self._discard(topic, payload)
                 continue
-            self._guarded(self._write, topic, t, payload)
             time.sleep(0)  # hand the GIL to the loop between messages instead of after the 5 ms switch interval
             if self._dirty and time.monotonic() >= next_flush and self._error is None:
                 self._wait_resumed()
