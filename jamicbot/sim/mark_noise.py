@@ -44,15 +44,12 @@ def pixel_noise(render) -> float:
 def features(rig, camera: str, uv: np.ndarray, fade: np.ndarray, vignette: np.ndarray) -> np.ndarray:
     """x (n,) of marks at ``uv`` (n, 2) camera px with brightness scale ``fade`` (n,): the pixel
     noise over the mark's contrast above the base's silhouette (grey levels / grey levels; inf
-    for a mark without contrast)."""
+    for a mark without contrast), the vignetting taken at the image pixel nearest to the mark."""
     c = rig.twin.render
     h, w = vignette.shape
-    ok = np.isfinite(uv).all(axis=1)
-    ui = np.clip(np.rint(np.where(ok, uv[:, 0], 0)).astype(int), 0, w - 1)
-    vi = np.clip(np.rint(np.where(ok, uv[:, 1], 0)).astype(int), 0, h - 1)
-    contrast = fade * (c.mark_level - c.background - c.silhouette) * vignette[vi, ui]
-    with np.errstate(divide="ignore"):
-        return np.where(contrast > 0, pixel_noise(c) / np.maximum(contrast, 1e-12), np.inf)
+    px = np.fmin(np.fmax(np.rint(uv), 0.0), (w - 1, h - 1)).astype(int)  # the nearest pixel (nan: 0)
+    contrast = fade * (c.mark_level - c.background - c.silhouette) * vignette[px[:, 1], px[:, 0]]
+    return np.where(contrast > 0, pixel_noise(c) / np.maximum(contrast, 1e-12), np.inf)
 
 
 def setup_of(rig) -> dict[str, Any]:
@@ -96,6 +93,7 @@ class NoiseModel:
     x_range: tuple[float, float]
     measured: dict[str, Any] = field(default_factory=dict)  # how: command, spec, draws, counts
     source: str = ""  # the file it was read from
+    _tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # camera: draw's arrays
 
     def check(self, rig) -> None:
         """Refuse a rig whose set-up differs from the one measured, or whose feature is out of range."""
@@ -117,8 +115,17 @@ class NoiseModel:
                                   f"re-measure over this range")
 
     @staticmethod
-    def _bin(edges: list[float], v: np.ndarray) -> np.ndarray:
-        return np.clip(np.searchsorted(np.asarray(edges), v, side="right") - 1, 0, len(edges) - 2)
+    def _bin(edges, v: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(np.searchsorted(np.asarray(edges), v, side="right") - 1, 0), len(edges) - 2)
+
+    def _table(self, camera: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """x_edges, sd, fade_edges, miss of ``camera`` as arrays (made on first use)."""
+        t = self._tables.get(camera)
+        if t is None:
+            c = self.cameras[camera]
+            t = self._tables[camera] = (np.asarray(self.x_edges, float), np.asarray(c["sd"], float),
+                                        np.asarray(self.fade_edges, float), np.asarray(c["miss"], float))
+        return t
 
     def offset(self, camera: str, rng: np.random.Generator) -> np.ndarray:
         """A window's offset for one drop (2,) px."""
@@ -129,9 +136,9 @@ class NoiseModel:
              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Frame-to-frame noisy centres (n, 2) of marks at ``uv`` (n, 2) (offsets not included), and
         which were not missed (n,)."""
-        c = self.cameras[camera]
-        sd = np.asarray(c["sd"], float)[self._bin(self.x_edges, x)]
-        miss = np.asarray(c["miss"], float)[self._bin(self.fade_edges, fade)]
+        x_edges, sd, fade_edges, miss = self._table(camera)
+        sd = sd[self._bin(x_edges, x)]
+        miss = miss[self._bin(fade_edges, fade)]
         return uv + sd * rng.standard_normal(uv.shape), rng.random(len(uv)) >= miss
 
     def to_dict(self) -> dict:

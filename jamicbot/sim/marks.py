@@ -53,17 +53,27 @@ def true_view(twin, cam: CameraModel, camera: str, t: float, period: float, with
     """What ``camera``'s frame at ``t`` (s) shows, from the twin's truth: every mark at the middle
     of its exposure, seen by the twin's true camera, projected through ``cam`` (the calibrated one).
     ``scene``: the twin's scene at that middle, when the caller has it."""
+    return true_views(twin, {camera: cam}, t, period, with_speed, scene)[camera]
+
+
+def true_views(twin, cams: Mapping[str, CameraModel], t: float, period: float, with_speed: bool = False,
+               scene=None) -> dict[str, TrueView]:
+    """``true_view`` of each camera in ``cams`` (name: calibrated model) for their frames at ``t``
+    (s): the twin's state and the visibility worked out once for all of them."""
     r = twin.renderer
     t_mid = mid_exposure(twin, t)
     s = scene if scene is not None else twin.scene(t_mid)
     p, n, _, _, names = r._world_marks(s)
-    v = r._view(r.cameras[camera], camera, p, n, names, s)  # the true camera's: visibility and brightness
-    uv = cam.project(p)
-    speed = np.full(len(p), np.nan)
-    if with_speed:
-        speed = np.linalg.norm(uv - cam.project(r._world_marks(twin.scene(max(t_mid - period, twin.t0)))[0]), axis=1)
-    return TrueView(v.names, uv, v.visible & (v.fade > 0), v.fade, speed, features(twin.rig, camera, uv, v.fade,
-                                                                                  r._vignette[camera]))
+    views = r._views(tuple(cams), p, n, names, s)  # the true cameras': visibility and brightness
+    before = r._world_marks(twin.scene(max(t_mid - period, twin.t0)))[0] if with_speed else None
+    out = {}
+    for camera, cam in cams.items():
+        v = views[camera]
+        uv = cam.project(p)
+        speed = np.linalg.norm(uv - cam.project(before), axis=1) if with_speed else np.full(len(p), np.nan)
+        out[camera] = TrueView(v.names, uv, v.visible & (v.fade > 0), v.fade, speed,
+                               features(twin.rig, camera, uv, v.fade, r._vignette[camera]))
+    return out
 
 
 class MeasuredMarks:
@@ -79,7 +89,7 @@ class MeasuredMarks:
         self.rng = np.random.default_rng([int(seed), 0x6D61726B])
         self.latest: dict[str, dict[str, np.ndarray]] = {}  # camera -> {mark: observed uv}
         self._offsets: dict[tuple[str, str], np.ndarray] = {}  # each window's offset over the drop
-        self._scene: tuple | None = None  # (time, the twin's scene then) of the latest exposure
+        self._views: tuple | None = None  # (time, every camera's TrueView then) of the latest exposure
         self.tracker: MeasuredTracker | None = None
 
     def bind(self, layout: QuadLayout) -> "MeasuredMarks":
@@ -91,9 +101,9 @@ class MeasuredMarks:
     def expose(self, camera: str, t: float) -> None:
         """The observed marks of ``camera``'s frame at ``t``: visible ones, noisy, some missed."""
         t_mid = mid_exposure(self.twin, t)
-        if self._scene is None or self._scene[0] != t_mid:  # one twin state for every camera's frame
-            self._scene = (t_mid, self.twin.scene(t_mid))
-        v = true_view(self.twin, self.cams[camera], camera, t, self.period, scene=self._scene[1])
+        if self._views is None or self._views[0] != t_mid:  # one twin state and view for every camera's frame
+            self._views = (t_mid, true_views(self.twin, self.cams, t, self.period))
+        v = self._views[1][camera]
         idx = np.flatnonzero(v.visible)
         uv, kept = self.model.draw(camera, v.uv[idx], v.x[idx], v.fade[idx], self.rng)
         obs = {}
@@ -195,4 +205,4 @@ def blank_frame(width: int, height: int) -> np.ndarray:
     return img
 
 
-__all__ = ["MeasuredMarks", "MeasuredTracker", "TrueView", "blank_frame", "true_view"]
+__all__ = ["MeasuredMarks", "MeasuredTracker", "TrueView", "blank_frame", "true_view", "true_views"]

@@ -99,39 +99,47 @@ class MarkView:
     angle: np.ndarray
 
 
+def _clip(x, lo: float, hi: float) -> np.ndarray:
+    """``np.clip`` of float arrays without its wrapper's cost (which dominates on a few marks)."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def _segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Distances (n, k) between segments p0->p1 (n,3) and q0->q1 (k,3)."""
-    d1 = (p1 - p0)[:, None, :]
-    d2 = (q1 - q0)[None, :, :]
-    r = p0[:, None, :] - q0[None, :, :]
+    """Distances (c, n, k) between the segments from each start p0 (n,3) to each end p1 (c,3) and
+    the segments q0->q1 (k,3)."""
+    d1 = (p1[:, None, :] - p0[None, :, :])[:, :, None, :]  # (c, n, 1, 3)
+    d2 = q1 - q0  # (k, 3)
+    r = p0[:, None, :] - q0[None, :, :]  # (n, k, 3)
     a = (d1 * d1).sum(-1)
     e = (d2 * d2).sum(-1)
     f = (d2 * r).sum(-1)
     c = (d1 * r).sum(-1)
     b = (d1 * d2).sum(-1)
     den = a * e - b * b
-    safe = np.where(den > 1e-18, den, 1.0)
-    s = np.where(den > 1e-18, np.clip((b * f - c * e) / safe, 0.0, 1.0), 0.0)
-    e_safe = np.where(e > 1e-18, e, 1.0)
-    t = np.where(e > 1e-18, (b * s + f) / e_safe, 0.0)
+    big = den > 1e-18
+    s = np.where(big, _clip((b * f - c * e) / np.where(big, den, 1.0), 0.0, 1.0), 0.0)
+    e_big = e > 1e-18
+    t = np.where(e_big, (b * s + f) / np.where(e_big, e, 1.0), 0.0)
     a_safe = np.where(a > 1e-18, a, 1.0)
-    s = np.where(t < 0.0, np.clip(-c / a_safe, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a_safe, 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
+    s = np.where(t < 0.0, _clip(-c / a_safe, 0.0, 1.0), np.where(t > 1.0, _clip((b - c) / a_safe, 0.0, 1.0), s))
+    t = _clip(t, 0.0, 1.0)
     diff = p0[:, None, :] + s[..., None] * d1 - (q0[None, :, :] + t[..., None] * d2)
     return np.sqrt((diff * diff).sum(-1))
 
 
 def _hits_box(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """(n,) bool: segment p0->p1 (n,3, box frame) passes through the box |x| <= half."""
+    """(...) bool: segment p0->p1 (..., 3, broadcast; box frame) passes through the box |x| <= half."""
     d = p1 - p0
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / d
         ta = (-half - p0) * inv
         tb = (half - p0) * inv
-    tmin = np.where(np.isfinite(ta), np.minimum(ta, tb), np.where(np.abs(p0) <= half, -np.inf, np.inf))
-    tmax = np.where(np.isfinite(ta), np.maximum(ta, tb), np.where(np.abs(p0) <= half, np.inf, -np.inf))
-    t_in = np.max(tmin, axis=1)
-    t_out = np.min(tmax, axis=1)
+    finite = np.isfinite(ta)
+    inside = np.abs(p0) <= half  # a segment parallel to a slab: all in it or all out of it
+    tmin = np.where(finite, np.minimum(ta, tb), np.where(inside, -np.inf, np.inf))
+    tmax = np.where(finite, np.maximum(ta, tb), np.where(inside, np.inf, -np.inf))
+    t_in = tmin.max(axis=-1)
+    t_out = tmax.min(axis=-1)
     return (t_in < t_out) & (t_out > 0.0) & (t_in < 1.0)
 
 
@@ -154,6 +162,12 @@ class Renderer:
         self.box_half = np.asarray(rig.base.size, dtype=float) / 2
         self.sizes = {c.name: (c.width, c.height) for c in rig.cameras}
         self._cos_max = math.cos(self.cfg.max_view_angle)
+        bm, tm = self.base_marks, self.target_marks
+        self._radius = np.r_[bm.radius, tm.radius]
+        self._on_base = np.r_[np.ones(len(bm.names), bool), np.zeros(len(tm.names), bool)]
+        self._names = bm.names + tm.names
+        for a in (self._radius, self._on_base):
+            a.setflags(write=False)
         c = self.cfg
         rng = np.random.default_rng(c.seed)
         self._noise: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # (positive, negative) parts
@@ -173,44 +187,58 @@ class Renderer:
     # -- geometry -------------------------------------------------------------------------------
 
     def _world_marks(self, s: SceneState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
-        """All marks in the rack frame: centres, normals, radii, on-base flags, names."""
+        """All marks in the rack frame: centres, normals, radii, on-base flags, names (the last
+        three read-only, shared by every call)."""
         bm, tm = self.base_marks, self.target_marks
-        p = np.vstack([bm.position @ s.base_R.T + s.base_t, tm.position])
-        n = np.vstack([bm.normal @ s.base_R.T, tm.normal])
-        on_base = np.r_[np.ones(len(bm.names), bool), np.zeros(len(tm.names), bool)]
-        return p, n, np.r_[bm.radius, tm.radius], on_base, bm.names + tm.names
+        p = np.concatenate([bm.position @ s.base_R.T + s.base_t, tm.position])
+        n = np.concatenate([bm.normal @ s.base_R.T, tm.normal])
+        return p, n, self._radius, self._on_base, self._names
 
     def view(self, camera: str, s: SceneState) -> MarkView:
         """Every mark (base marks first, then target marks) as ``camera`` sees it in state ``s``."""
-        cam = self.cameras[camera]
-        p, n, _, _, names = self._world_marks(s)
-        return self._view(cam, camera, p, n, names, s)
+        return self.views(s, (camera,))[camera]
 
-    def _view(self, cam: CameraModel, camera: str, p, n, names, s: SceneState) -> MarkView:
-        to_cam = cam.center - p
-        dist = np.linalg.norm(to_cam, axis=1)
-        cosang = (n * to_cam).sum(axis=1) / dist
-        angle = np.arccos(np.clip(cosang, -1.0, 1.0))
-        front = cam.depth(p) > 1e-6
-        uv = np.full((len(p), 2), np.nan)
-        if front.any():
-            uv[front] = cam.project(p[front])
-        w, h = self.sizes[camera]
-        inside = front & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
-        facing = cosang > self._cos_max
-        ok = inside & facing
-        sel = np.flatnonzero(ok)
-        if len(sel):  # occlusion of the marks that face the camera and fall in its image
-            start = p[sel] + 1e-4 * n[sel]
-            end = np.broadcast_to(cam.center, start.shape)
-            blocked = _hits_box((start - s.base_t) @ s.base_R, (end - s.base_t) @ s.base_R, self.box_half)
+    def views(self, s: SceneState, cameras: Sequence[str] | None = None) -> dict[str, MarkView]:
+        """Every mark as each of ``cameras`` (default: all) sees it in state ``s``."""
+        p, n, _, _, names = self._world_marks(s)
+        return self._views(tuple(self.cameras) if cameras is None else tuple(cameras), p, n, names, s)
+
+    def _views(self, cameras: tuple[str, ...], p: np.ndarray, n: np.ndarray, names, s: SceneState
+               ) -> dict[str, MarkView]:
+        """The visibility rule for marks at ``p`` with normals ``n`` (rack frame, of state ``s``),
+        for all of ``cameras`` at once: what they share (the marks, the box, the capsules) is
+        worked out once."""
+        cams = [self.cameras[c] for c in cameras]
+        centres = np.array([cam.center for cam in cams])  # (c, 3)
+        to_cam = centres[:, None, :] - p[None, :, :]  # (c, n, 3)
+        dist = np.sqrt((to_cam * to_cam).sum(-1))
+        cosang = (n * to_cam).sum(-1) / dist
+        angle = np.arccos(_clip(cosang, -1.0, 1.0))
+        ok = cosang > self._cos_max  # facing
+        uvs = []
+        for k, (name, cam) in enumerate(zip(cameras, cams)):
+            front = cam.depth(p) > 1e-6
+            if front.all():
+                uv = cam.project(p)
+            else:
+                uv = np.full((len(p), 2), np.nan)
+                if front.any():
+                    uv[front] = cam.project(p[front])
+            w, h = self.sizes[name]
+            ok[k] &= front & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+            uvs.append(uv)
+        if ok.any():  # occlusion, from a hair off each mark's face to each camera centre
+            start = p + 1e-4 * n
+            R, t = s.base_R, s.base_t
+            blocked = _hits_box(((start - t) @ R)[None], ((centres - t) @ R)[:, None, :], self.box_half)
             if len(s.capsules):
-                dmin = _segment_distances(start, end, s.capsules[:, 0], s.capsules[:, 1])
-                blocked |= (dmin < s.capsule_radii[None, :]).any(axis=1)
-            ok[sel[blocked]] = False
+                dmin = _segment_distances(start, centres, s.capsules[:, 0], s.capsules[:, 1])
+                blocked |= (dmin < s.capsule_radii).any(axis=-1)
+            ok &= ~blocked
         fa = self.cfg.fade_angle
-        fade = np.clip((self.cfg.max_view_angle - angle) / fa, 0.0, 1.0) if fa > 0 else np.ones(len(p))
-        return MarkView(names, uv, ok, np.where(ok, fade, 0.0), angle)
+        fade = _clip((self.cfg.max_view_angle - angle) / fa, 0.0, 1.0) if fa > 0 else np.ones(angle.shape)
+        fade = np.where(ok, fade, 0.0)
+        return {name: MarkView(names, uvs[k], ok[k], fade[k], angle[k]) for k, name in enumerate(cameras)}
 
     def visible(self, camera: str, s: SceneState) -> list[str]:
         """Names of the base marks ``camera`` sees in state ``s``."""
@@ -236,7 +264,7 @@ class Renderer:
         if cfg.silhouette > 0:
             self._silhouette(img, cam, s)
         p, n, radius, on_base, names = self._world_marks(s)
-        v = self._view(cam, camera, p, n, names, s)
+        v = self._views((camera,), p, n, names, s)[camera]
         idx = np.flatnonzero(v.visible & (v.fade > 0))
         if len(idx) == 0:
             return img
