@@ -229,4 +229,4 @@ def test_the_twins_momenta_are_as_before():
     for tr, e in zip(got, TRUTHS):
         for k, v in zip(("com", "linear_momentum", "angular_momentum", "base_linear_momentum",
                          "base_angular_momentum"), e):
-            np.testing.assert_allclose(getattr(tr, k), v, rtol=1e-10, atol=1e-15, err_msg=k)
+            np.testing.assert_allclose(getattr(tr, k), v, rtol=1e-12, atol=1e-18, err_msg=k)

@@ -148,26 +148,12 @@ def open_holder(tm: TwinModel) -> None:
     tm.model.dof_damping[tm.base_dof] = 0.0
 
 
-def momentum_matrix(tm: TwinModel, d: mujoco.MjData, about: np.ndarray) -> np.ndarray:
-    """The 6 x nv matrix A with [linear momentum (N s); angular momentum about ``about`` (N m s)]
-    = A @ qvel, world frame. Needs the kinematics and com positions of ``d`` up to date."""
-    m = tm.model
-    A = np.zeros((6, m.nv))
-    jp = np.zeros((3, m.nv))
-    jr = np.zeros((3, m.nv))
-    for b in tm.robot_bodies:
-        mujoco.mj_jacBodyCom(m, d, jp, jr, b)
-        mass = m.body_mass[b]
-        Rb = d.ximat[b].reshape(3, 3)
-        Iw = Rb @ np.diag(m.body_inertia[b]) @ Rb.T
-        r = d.xipos[b] - about
-        A[:3] += mass * jp
-        A[3:] += Iw @ jr + mass * np.cross(r, jp, axisb=0, axisc=0)
-    return A
-
-
-def system_com(tm: TwinModel, d: mujoco.MjData) -> np.ndarray:
-    """Centre of mass of base plus arm, world frame (m)."""
-    b = list(tm.robot_bodies)
-    mass = tm.model.body_mass[b]
-    return (mass[:, None] * d.xipos[b]).sum(axis=0) / mass.sum()
+def robot_momentum(tm: TwinModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre of mass (m), linear momentum (N s) and angular momentum about that centre (N m s)
+    of base plus arm (the base's subtree), world frame: MuJoCo's subtree quantities. Needs the
+    kinematics and com positions of ``d`` up to date (``mj_kinematics``, ``mj_comPos``); computes
+    its com-based velocities (``mj_comVel``, ``mj_subtreeVel``)."""
+    m, b = tm.model, tm.base_body
+    mujoco.mj_comVel(m, d)
+    mujoco.mj_subtreeVel(m, d)
+    return d.subtree_com[b].copy(), m.body_subtreemass[b] * d.subtree_linvel[b], d.subtree_angmom[b].copy()

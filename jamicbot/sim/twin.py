@@ -31,7 +31,7 @@ from ..clock import Clock, WallClock
 from ..geometry import CameraModel, load_calibration
 from ..geometry.rotations import exp_so3
 from ..rig.schema import Rig
-from .model import TwinModel, build_model, momentum_matrix, open_holder, set_holder_rest, system_com
+from .model import TwinModel, build_model, open_holder, robot_momentum, set_holder_rest
 from .render import Renderer, SceneState, SceneTrack
 from .servo import ServoBank
 
@@ -203,13 +203,14 @@ class Twin:
 
     def _base_momenta(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The base body's linear momentum and angular momentum about its com (world), for data
-        ``d`` with kinematics and com positions up to date."""
+        ``d`` with com-based velocities up to date (``robot_momentum``): its ``cvel`` is the
+        base's spatial velocity at the subtree's com (the base is the subtree's root)."""
         m, b = self.model, self.tm.base_body
-        jp = np.zeros((3, m.nv))
-        jr = np.zeros((3, m.nv))
-        mujoco.mj_jacBodyCom(m, d, jp, jr, b)
+        w, v = d.cvel[b, :3], d.cvel[b, 3:]
+        (wx, wy, wz), (rx, ry, rz) = w, d.xipos[b] - d.subtree_com[b]
+        v_com = v + np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])  # v + w x r
         R = d.ximat[b].reshape(3, 3)
-        return m.body_mass[b] * (jp @ d.qvel), R @ (m.body_inertia[b] * (R.T @ (jr @ d.qvel)))
+        return m.body_mass[b] * v_com, R @ (m.body_inertia[b] * (w @ R))
 
     def _release(self) -> None:
         """The holder opens: no more springs; keep the momenta of this instant."""
@@ -217,13 +218,13 @@ class Twin:
         open_holder(tm)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        h = momentum_matrix(tm, d, about=system_com(tm, d)) @ d.qvel
+        _, p_robot, L_robot = robot_momentum(tm, d)
         p, L = self._base_momenta(d)
         r = lambda x: [float(v) for v in x]  # noqa: E731
         self.release_truth = {
             "t": self.t,
             "base_at_open": {"linear_momentum": r(p), "angular_momentum": r(L)},
-            "robot": {"linear_momentum": r(h[:3]), "angular_momentum": r(h[3:])},
+            "robot": {"linear_momentum": r(p_robot), "angular_momentum": r(L_robot)},
         }
 
     # -- sequence -------------------------------------------------------------------------------
@@ -308,8 +309,7 @@ class Twin:
             tm = self.tm
             b = tm.base_body
             R = s.xmat[b].reshape(3, 3).copy()
-            com = system_com(tm, s)
-            h = momentum_matrix(tm, s, about=com) @ s.qvel
+            com, p, L = robot_momentum(tm, s)
             bp, bL = self._base_momenta(s)
             target = s.site_xpos[tm.target_site].copy() if tm.target_site is not None else None
             return Truth(
@@ -323,8 +323,8 @@ class Twin:
                 tip=s.site_xpos[tm.tip_site].copy(),
                 target=target,
                 com=com,
-                linear_momentum=h[:3].copy(),
-                angular_momentum=h[3:].copy(),
+                linear_momentum=p,
+                angular_momentum=L,
                 base_linear_momentum=bp,
                 base_angular_momentum=bL,
                 held=self._release_k is None or k < self._release_k,
