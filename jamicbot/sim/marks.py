@@ -106,15 +106,14 @@ class MeasuredMarks:
         v = self._views[1][camera]
         idx = np.flatnonzero(v.visible)
         uv, kept = self.model.draw(camera, v.uv[idx], v.x[idx], v.fade[idx], self.rng)
-        obs = {}
-        for j, i in enumerate(idx):
-            if kept[j]:
-                key = (camera, v.names[i])
-                off = self._offsets.get(key)
-                if off is None:
-                    off = self._offsets[key] = self.model.offset(camera, self.rng)
-                obs[v.names[i]] = uv[j] + off
-        self.latest[camera] = obs
+        names = [v.names[i] for i in idx[kept]]
+        offsets = []
+        for name in names:  # a window's offset is drawn when its mark is first observed
+            off = self._offsets.get((camera, name))
+            if off is None:
+                off = self._offsets[(camera, name)] = self.model.offset(camera, self.rng)
+            offsets.append(off)
+        self.latest[camera] = dict(zip(names, uv[kept] + np.array(offsets).reshape(-1, 2)))
 
     def dots(self, camera: str, image, around: list | None, r: int) -> list[tuple[float, float]]:
         obs = self.latest.get(camera, {})

@@ -215,18 +215,17 @@ class Renderer:
         cosang = (n * to_cam).sum(-1) / dist
         angle = np.arccos(_clip(cosang, -1.0, 1.0))
         ok = cosang > self._cos_max  # facing
-        uvs = []
-        for k, (name, cam) in enumerate(zip(cameras, cams)):
+        uv = np.empty((len(cams), len(p), 2))
+        for k, cam in enumerate(cams):
             front = cam.depth(p) > 1e-6
             if front.all():
-                uv = cam.project(p)
-            else:
-                uv = np.full((len(p), 2), np.nan)
+                uv[k] = cam.project(p)
+            else:  # no pixel behind the camera
+                uv[k] = np.nan
                 if front.any():
-                    uv[front] = cam.project(p[front])
-            w, h = self.sizes[name]
-            ok[k] &= front & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
-            uvs.append(uv)
+                    uv[k, front] = cam.project(p[front])
+        last = np.array([self.sizes[c] for c in cameras], dtype=float)[:, None, :] - 1.0  # (c, 1, 2) px
+        ok &= ((uv >= 0.0) & (uv <= last)).all(axis=-1)  # in the image (nan: behind the camera)
         if ok.any():  # occlusion, from a hair off each mark's face to each camera centre
             start = p + 1e-4 * n
             R, t = s.base_R, s.base_t
@@ -238,7 +237,7 @@ class Renderer:
         fa = self.cfg.fade_angle
         fade = _clip((self.cfg.max_view_angle - angle) / fa, 0.0, 1.0) if fa > 0 else np.ones(angle.shape)
         fade = np.where(ok, fade, 0.0)
-        return {name: MarkView(names, uvs[k], ok[k], fade[k], angle[k]) for k, name in enumerate(cameras)}
+        return {name: MarkView(names, uv[k], ok[k], fade[k], angle[k]) for k, name in enumerate(cameras)}
 
     def visible(self, camera: str, s: SceneState) -> list[str]:
         """Names of the base marks ``camera`` sees in state ``s``."""

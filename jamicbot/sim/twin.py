@@ -134,8 +134,9 @@ class Twin:
         self.release_truth: dict | None = None  # momenta just after the holder opened
         self._lock = threading.RLock()
         caps = [j for j in rig.arm.joints]
-        self._cap_ends = [np.asarray(caps[i + 1].origin.xyz if i + 1 < len(caps) else rig.arm.tip, float)
-                          for i in range(len(caps))]
+        self._links = list(self.tm.link_bodies)
+        self._cap_ends = np.array([caps[i + 1].origin.xyz if i + 1 < len(caps) else rig.arm.tip
+                                   for i in range(len(caps))], dtype=float).reshape(-1, 3, 1)  # link frames, m
         self._cap_radii = np.array([j.link.radius for j in caps], dtype=float)
 
     # -- time -----------------------------------------------------------------------------------
@@ -333,12 +334,10 @@ class Twin:
 
     def _scene(self, s: mujoco.MjData) -> SceneState:
         b = self.tm.base_body
-        caps = []
-        for body, end in zip(self.tm.link_bodies, self._cap_ends):
-            p0 = s.xpos[body]
-            caps.append((p0.copy(), p0 + s.xmat[body].reshape(3, 3) @ end))
-        return SceneState(s.xmat[b].reshape(3, 3).copy(), s.xpos[b].copy(),
-                          np.array(caps, dtype=float).reshape(-1, 2, 3), self._cap_radii)
+        p0 = s.xpos[self._links]  # each link's capsule from its joint origin to the next one's (or the tip)
+        p1 = p0 + (s.xmat[self._links].reshape(-1, 3, 3) @ self._cap_ends)[:, :, 0]
+        return SceneState(s.xmat[b].reshape(3, 3).copy(), s.xpos[b].copy(), np.stack([p0, p1], axis=1),
+                          self._cap_radii)
 
     def scene(self, t: float | None = None) -> SceneState:
         """Base pose and arm capsules at time ``t`` (default now)."""
