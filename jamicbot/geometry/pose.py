@@ -55,9 +55,10 @@ from typing import Callable, Mapping, Sequence
 
 import cv2
 import numpy as np
+from scipy.linalg import lapack
 
 from jamicbot.geometry.camera import CameraModel
-from jamicbot.geometry.projection import StackedCameras, camera_table
+from jamicbot.geometry.projection import StackedCameras, camera_table, stacked_cameras
 from jamicbot.geometry.rotations import exp_so3, nearest_rotation
 from jamicbot.geometry.triangulation import triangulate
 
@@ -319,9 +320,9 @@ class _Eval:
     __slots__ = ("r", "z", "J", "w", "cost", "H")
 
     def __init__(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: float | None):
-        Ra = o.a @ R.T
         self.H = None
         if sc.has_rational or sc.has_skew:
+            Ra = o.a @ R.T
             n = len(Ra)
             # dXw/d(t, w) = [I | -[Ra]x]; S = -[Ra]x, built by one scatter of Ra's entries
             S = np.zeros((n, 9))
@@ -333,7 +334,7 @@ class _Eval:
             J[:, :, 3:] = np.matmul(D, S.reshape(n, 3, 3))
             self.J = J
         else:
-            self._fused(o, sc, Ra, t)
+            self._fused(o, sc, R, t)
         self._weights(huber_px)
 
     def _weights(self, huber_px: float | None) -> None:
@@ -357,22 +358,23 @@ class _Eval:
         self.w = np.where(big, huber_px / np.maximum(e, 1e-300), 1.0)
         self.cost = float(np.where(big, 2.0 * huber_px * e - huber_px ** 2, e2).sum())
 
-    def _fused(self, o: "_Obs", sc: StackedCameras, Ra: np.ndarray, t: np.ndarray) -> None:
+    def _fused(self, o: "_Obs", sc: StackedCameras, R: np.ndarray, t: np.ndarray) -> None:
         """Projection, residual and Jacobian for zero skew and k1 k2 p1 p2 k3 distortion, in
         vector form over (x, y): xy_d = xy (rad + 2 s) + q r2 with q = (p2, p1), s = q . xy;
         d(xy_d)/d(xy) = xy (drad2 xy + 2 q)^T + 2 q xy^T + (rad + 2 s) I, drad2 = 2 d rad/d r2.
 
-        Camera frame: dXc/d(t, w) = G = [Rc | -Rc [Ra]x], whose rotation half is one stacked
-        product Ra . C (C: Rc times the three skew generators, fixed per frame); then
+        Camera frame: the point and G = dXc/d(t, w) = [Rc | -Rc [Ra]x] come from one product
+        with the rows' rigid map (StackedCameras.rigid_map, fixed for the rows); then
         d(xy)/d(t, w) = (G[:2] - xy G[2]) / z."""
-        Xc = np.matmul(sc.R, (Ra + t)[:, :, None])[:, :, 0]
-        Xc += sc.t
-        self.z = z = Xc[:, 2]
+        p = np.empty(13)
+        p[:9] = R.reshape(9)
+        p[9:12] = t
+        p[12] = 1.0
+        XG = (sc.rigid_map(o.a) @ p).reshape(-1, 3, 7)  # [Xc | G] per row
+        self.z = z = XG[:, 2, 0]
         iz = 1.0 / z
-        xy = Xc[:, :2] * iz[:, None]
-        G = sc.G
-        G[:, :, 3:] = np.matmul(Ra[:, None, :], sc.C).reshape(-1, 3, 3)
-        K = G[:, :2, :] - xy[:, :, None] * G[:, 2:3, :]  # (M,2,6), times z
+        xy = XG[:, :2, 0] * iz[:, None]
+        K = XG[:, :2, 1:] - xy[:, :, None] * XG[:, 2:3, 1:]  # (M,2,6), times z
         fz = sc.f * iz[:, None]
         if sc.has_dist:
             xx = xy * xy
@@ -380,7 +382,8 @@ class _Eval:
             rad = 1.0 + r2 * (sc.k1 + r2 * (sc.k2 + r2 * sc.k3))
             drad2 = sc.k1x2 + r2 * (sc.k2x4 + sc.k3x6 * r2)
             # Jd = [xy | 2q | d e0 | d e1] @ [drad2 xy + 2q; xy; e0; e1], one stacked product
-            A, B = sc.jd_buffers()
+            A0, B0 = sc.jd_templates()
+            A, B = A0.copy(), B0.copy()
             if sc.has_tangential:
                 qxy2 = xy * sc.q2
                 d = rad + (qxy2[:, 0] + qxy2[:, 1])
@@ -448,10 +451,9 @@ def _solve(o: _Obs, sc: StackedCameras, R: np.ndarray, t: np.ndarray, huber_px: 
         it += 1
         Hd = H.copy()
         Hd.flat[::7] *= 1.0 + lam
-        try:
-            step = np.linalg.solve(Hd, -g)
-        except np.linalg.LinAlgError:
-            raise PoseError("singular normal matrix (degenerate geometry)") from None
+        step, info = lapack.dgesv(Hd, -g)[2:]  # np.linalg.solve's LAPACK routine, without its wrapper's cost
+        if info:
+            raise PoseError("singular normal matrix (degenerate geometry)")
         m2 = float(step @ H @ step)
         tiny = m2 < max(tiny_px2, rel_tol * ev.cost)
         Rn = exp_so3(step[3:]) @ R
@@ -527,7 +529,7 @@ def _stereo(o: _Obs, marks, prior: Pose | None, s: _Settings, *, linear: bool = 
     R, t = (_stereo_linear if linear else _kabsch)(A, P)
     sel = set(names)
     ob = o.subset([i for i, m in enumerate(o.mark) if m in sel])
-    return _finish(ob, StackedCameras(ob.cams, ob.cam), R, t, None, method, s.pixel_sigma)
+    return _finish(ob, stacked_cameras(ob.cams, ob.cam), R, t, None, method, s.pixel_sigma)
 
 
 def _nonstereo(o: _Obs, marks, prior: Pose | None, s: _Settings, *, linear: bool = False) -> Pose:
@@ -535,7 +537,7 @@ def _nonstereo(o: _Obs, marks, prior: Pose | None, s: _Settings, *, linear: bool
     ob = o.subset(_one_camera_per_mark(o))
     M, t = _linear12(ob, complete=not linear)
     R = nearest_rotation(M)
-    sc = StackedCameras(ob.cams, ob.cam)
+    sc = stacked_cameras(ob.cams, ob.cam)
     if linear:
         return _finish(ob, sc, R, t, None, method, s.pixel_sigma)
     R, t, ev, it, converged = _solve(ob, sc, R, t, None, s.max_iter)
@@ -629,7 +631,7 @@ def _p3p_candidates(o: _Obs) -> list[tuple[np.ndarray, np.ndarray]]:
             cands.append((cam.R.T @ Rc, cam.R.T @ (tv.ravel() - cam.t)))
     if not cands:
         return []
-    sc = StackedCameras(o.cams, o.cam)
+    sc = stacked_cameras(o.cams, o.cam)
     cost = []
     for R, t in cands:
         uv, z = sc.project(o.a @ R.T + t)
@@ -660,7 +662,7 @@ def _joint_from(o: _Obs, start, huber_px: float, reject_px: float, max_iter: int
     Returns the pose and whether it converged with every kept residual within the outlier
     threshold."""
     R, t, _ = start
-    sc = StackedCameras(o.cams, o.cam)
+    sc = stacked_cameras(o.cams, o.cam)
     R, t, ev, it, converged = _solve(o, sc, R, t, huber_px, max_iter)
     rejected: list[tuple[str, str]] = []
     max_reject = len(o.uv) // 3
@@ -676,7 +678,7 @@ def _joint_from(o: _Obs, start, huber_px: float, reject_px: float, max_iter: int
             break
         rejected.append(o.pairs()[worst])
         o = sub
-        sc = StackedCameras(o.cams, o.cam)
+        sc = stacked_cameras(o.cams, o.cam)
         R, t, ev, it2, converged = _solve(o, sc, R, t, huber_px, max_iter)
         it += it2
     return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it), consistent

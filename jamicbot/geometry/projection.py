@@ -45,16 +45,40 @@ def camera_table(cams: Sequence[CameraModel]) -> tuple[np.ndarray, np.ndarray, n
     return F, C, kinds
 
 
-class StackedCameras:
-    """Camera parameters gathered per observation row: index (M,) into cams."""
+_STACKS: dict[tuple, "StackedCameras"] = {}  # (camera list by identity, row index) -> shared stack
+_STACKS_MAX = 64
 
-    __slots__ = ("R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "G", "C", "_jd", "has_dist", "has_tangential", "has_rational", "has_skew")
+
+def stacked_cameras(cams: Sequence[CameraModel], index: np.ndarray) -> "StackedCameras":
+    """The StackedCameras of ``cams`` for the rows ``index``, built once per camera list (by
+    identity, as camera_table) and row index, and shared: a per-frame caller whose cameras and
+    observed (camera, mark) rows stay the same gathers nothing. Its arrays are read-only."""
+    index = np.asarray(index, dtype=int)
+    key = (*map(id, cams), index.tobytes())
+    hit = _STACKS.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit.cams, cams)):
+        return hit
+    sc = StackedCameras(cams, index)
+    if len(_STACKS) >= _STACKS_MAX:
+        _STACKS.clear()
+    _STACKS[key] = sc
+    return sc
+
+
+class StackedCameras:
+    """Camera parameters gathered per observation row: index (M,) into cams. The arrays are
+    read-only, so that one stack can serve every caller (stacked_cameras)."""
+
+    __slots__ = ("cams", "R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
+                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "C", "_maps", "_jd", "has_dist", "has_tangential",
+                 "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
         index = np.asarray(index, dtype=int)
+        self.cams = tuple(cams)
         F0, C0, kinds = camera_table(cams)
         F = F0[index]
+        F.setflags(write=False)
         self.R = F[:, :9].reshape(-1, 3, 3)
         self.t = F[:, 9:12]
         self.fx, self.fy, self.s, self.cx, self.cy = F[:, 12], F[:, 13], F[:, 14], F[:, 15], F[:, 16]
@@ -64,24 +88,49 @@ class StackedCameras:
         self.q = F[:, 20:18:-1]  # (p2, p1)
         self.q2 = 2.0 * self.q
         self.k1x2, self.k2x4, self.k3x6 = 2.0 * self.k1, 4.0 * self.k2, 6.0 * self.k3
-        # buffer for [Rc | -Rc [Ra]x] of the pose Jacobian (pose.py); the Rc half is fixed, the
-        # other is Ra . C with C[:, k] = -Rc [e_k]x flattened (M,3,9)
-        self.G = np.empty((len(F), 3, 6))
-        self.G[:, :, :3] = self.R
-        self.C = C0[index]
+        self.C = C0[index]  # C[:, k] = -Rc [e_k]x flattened (M,3,9)
+        for a in (self.q2, self.k1x2, self.k2x4, self.k3x6, self.C):
+            a.setflags(write=False)
+        self._maps: dict[bytes, np.ndarray] = {}
         self._jd = None
         self.has_dist, self.has_tangential, self.has_rational, self.has_skew = kinds[index].any(axis=0).tolist()
 
-    def jd_buffers(self) -> tuple[np.ndarray, np.ndarray]:
-        """Buffers A (M,2,4), B (M,4,2) for the distortion Jacobian as one stacked product
-        (pose.py): A[:, :, 1] = 2 (p2, p1) and the zeros of A[:, :, 2:], and B[:, 2:] = I
-        are set here; the caller fills the rest."""
+    def rigid_map(self, a: np.ndarray) -> np.ndarray:
+        """L (M*21, 13) for body points a (M,3), one per row, moved by X = R a + t: L @ (R
+        row-major (9), t (3), 1) is, per row as (3,7), [Xc | dXc/dt | dXc/dw] = [Rc X + tc | Rc |
+        -Rc [R a]x], the camera-frame point and its derivatives for the increments t <- t + dt,
+        R <- exp([dw]x) R (world frame). Kept per a (read-only)."""
+        key = a.tobytes()
+        L = self._maps.get(key)
+        if L is None:
+            m = len(a)
+            Lm = np.zeros((m, 3, 7, 13))
+            Lm[:, :, 0, :9] = (self.R[:, :, :, None] * a[:, None, None, :]).reshape(m, 3, 9)  # Rc[m,k] a[j] R[k,j]
+            Lm[:, :, 0, 9:12] = self.R
+            Lm[:, :, 0, 12] = self.t
+            Lm[:, :, 1:4, 12] = self.R
+            # -Rc [R a]x = sum_k (R a)_k C_k: entry (m, c) is sum_kj C_k[m, c] a[j] R[k, j]
+            Ck = self.C.reshape(m, 3, 3, 3).transpose(0, 2, 3, 1)  # (row, m, c, k)
+            Lm[:, :, 4:7, :9] = (Ck[..., None] * a[:, None, None, None, :]).reshape(m, 3, 3, 9)
+            L = Lm.reshape(m * 21, 13)
+            L.setflags(write=False)
+            if len(self._maps) >= 8:
+                self._maps.clear()
+            self._maps[key] = L
+        return L
+
+    def jd_templates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Read-only templates A (M,2,4), B (M,4,2) of the distortion Jacobian as one stacked
+        product (pose.py; the caller fills copies): A[:, :, 1] = 2 (p2, p1) and the zeros of
+        A[:, :, 2:], B[:, 2:] = I."""
         if self._jd is None:
             n = len(self.f)
             A = np.zeros((n, 2, 4))
             A[:, :, 1] = self.q2
             B = np.zeros((n, 4, 2))
             B[:, 2, 0] = B[:, 3, 1] = 1.0
+            A.setflags(write=False)
+            B.setflags(write=False)
             self._jd = A, B
         return self._jd
 
