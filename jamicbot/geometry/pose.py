@@ -58,7 +58,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from jamicbot.geometry.camera import CameraModel
-from jamicbot.geometry.projection import StackedCameras, camera_table, stacked_cameras
+from jamicbot.geometry.projection import StackedCameras, stacked_cameras
 from jamicbot.geometry.rotations import exp_so3, nearest_rotation
 from jamicbot.geometry.triangulation import triangulate
 
@@ -101,7 +101,8 @@ class Pose:
 
 
 class _Obs:
-    """Observations as arrays; rows sorted as given, with unknown names refused."""
+    """Observations as arrays; rows sorted as given, with unknown names refused. sc: the
+    stacked cameras of the rows (shared by every frame with the same cameras and rows)."""
 
     def __init__(self, cams: Mapping[str, CameraModel], marks: Mapping[str, np.ndarray],
                  observations: Sequence[Observation]):
@@ -130,10 +131,11 @@ class _Obs:
         self.mark = [o.mark for o in obs]
         self.uv = uv
         self.a = np.array([marks[m] for m in self.mark], dtype=float).reshape(-1, 3)
-        self._offsets()
+        self._stack()
 
-    def _offsets(self) -> None:
-        self.off = camera_table(self.cams)[0][self.cam, 15:17] - self.uv  # (cx - u, cy - v)
+    def _stack(self) -> None:
+        self.sc = stacked_cameras(self.cams, self.cam)
+        self.off = self.sc.c - self.uv  # (cx - u, cy - v)
 
     def subset(self, rows) -> "_Obs":
         o = object.__new__(_Obs)
@@ -141,7 +143,7 @@ class _Obs:
         rows = np.asarray(rows, dtype=int)
         o.cam, o.uv, o.a = self.cam[rows], self.uv[rows], self.a[rows]
         o.mark = [self.mark[i] for i in rows]
-        o._offsets()
+        o._stack()
         return o
 
     def pairs(self) -> list[tuple[str, str]]:
@@ -371,11 +373,10 @@ class _Eval:
         p[9:12] = t
         p[12] = 1.0
         XG = (sc.rigid_map(o.a) @ p).reshape(-1, 3, 7)  # [Xc | G] per row
-        self.z = z = XG[:, 2, 0]
-        iz = 1.0 / z
-        xy = XG[:, :2, 0] * iz[:, None]
-        K = XG[:, :2, 1:] - xy[:, :, None] * XG[:, 2:3, 1:]  # (M,2,6), times z
-        fz = sc.f * iz[:, None]
+        self.z = XG[:, 2, 0]
+        XGz = XG / XG[:, 2:3, 0:1]  # [Xc | G] / z
+        xy = XGz[:, :2, 0]
+        K = XGz[:, :2, 1:] - xy[:, :, None] * XGz[:, 2:3, 1:]  # d(xy)/d(t, w) (M,2,6)
         if sc.has_dist:
             xx = xy * xy
             r2 = xx[:, 0] + xx[:, 1]
@@ -398,11 +399,11 @@ class _Eval:
             A[:, 1, 3] = d
             B[:, 1, :] = xy
             Jd = np.matmul(A, B)
-            Jd *= fz[:, :, None]
+            Jd *= sc.f[:, :, None]
             self.J = np.matmul(Jd, K)
         else:
             xyd = xy
-            self.J = K * fz[:, :, None]
+            self.J = K * sc.f[:, :, None]
         self.r = xyd * sc.f + o.off
 
     def stepped(self, step: np.ndarray, huber_px: float | None) -> "_Eval":
@@ -419,7 +420,7 @@ class _Eval:
     def normal(self) -> tuple[np.ndarray, np.ndarray]:
         """Weighted normal equations: H = J^T W J (6,6), g = J^T W r (6,)."""
         Jf = self.J.reshape(-1, 6)
-        Jw = Jf if self.w is None else Jf * np.repeat(self.w, 2)[:, None]
+        Jw = Jf if self.w is None else (self.J * self.w[:, None, None]).reshape(-1, 6)
         JwT = Jw.T
         self.H = JwT @ Jf
         return self.H, JwT @ self.r.reshape(-1)
@@ -490,8 +491,8 @@ def _finish(o: _Obs, sc: StackedCameras, R, t, ev: "_Eval | None", method: str, 
         cond = np.inf
     else:
         dd = d[:, None] * d
-        w, V = np.linalg.eigh(H / dd)
-        cond = np.inf if w[0] <= 0 else w[-1] / w[0]
+        w, V, info = lapack.dsyevd(H / dd)  # np.linalg.eigh's LAPACK routine, without its wrapper's cost
+        cond = np.inf if info or w[0] <= 0 else w[-1] / w[0]
     if cond > COND_MAX:
         why = ("marks are collinear in the base frame" if not _non_collinear(_distinct_points(o))
                else "too few marks or a degenerate view")
@@ -529,7 +530,7 @@ def _stereo(o: _Obs, marks, prior: Pose | None, s: _Settings, *, linear: bool = 
     R, t = (_stereo_linear if linear else _kabsch)(A, P)
     sel = set(names)
     ob = o.subset([i for i, m in enumerate(o.mark) if m in sel])
-    return _finish(ob, stacked_cameras(ob.cams, ob.cam), R, t, None, method, s.pixel_sigma)
+    return _finish(ob, ob.sc, R, t, None, method, s.pixel_sigma)
 
 
 def _nonstereo(o: _Obs, marks, prior: Pose | None, s: _Settings, *, linear: bool = False) -> Pose:
@@ -537,7 +538,7 @@ def _nonstereo(o: _Obs, marks, prior: Pose | None, s: _Settings, *, linear: bool
     ob = o.subset(_one_camera_per_mark(o))
     M, t = _linear12(ob, complete=not linear)
     R = nearest_rotation(M)
-    sc = stacked_cameras(ob.cams, ob.cam)
+    sc = ob.sc
     if linear:
         return _finish(ob, sc, R, t, None, method, s.pixel_sigma)
     R, t, ev, it, converged = _solve(ob, sc, R, t, None, s.max_iter)
@@ -631,7 +632,7 @@ def _p3p_candidates(o: _Obs) -> list[tuple[np.ndarray, np.ndarray]]:
             cands.append((cam.R.T @ Rc, cam.R.T @ (tv.ravel() - cam.t)))
     if not cands:
         return []
-    sc = stacked_cameras(o.cams, o.cam)
+    sc = o.sc
     cost = []
     for R, t in cands:
         uv, z = sc.project(o.a @ R.T + t)
@@ -662,12 +663,12 @@ def _joint_from(o: _Obs, start, huber_px: float, reject_px: float, max_iter: int
     Returns the pose and whether it converged with every kept residual within the outlier
     threshold."""
     R, t, _ = start
-    sc = stacked_cameras(o.cams, o.cam)
+    sc = o.sc
     R, t, ev, it, converged = _solve(o, sc, R, t, huber_px, max_iter)
     rejected: list[tuple[str, str]] = []
     max_reject = len(o.uv) // 3
     while True:
-        e = np.sqrt(ev.r[:, 0] ** 2 + ev.r[:, 1] ** 2)
+        e = np.sqrt((ev.r * ev.r).sum(axis=1))
         sigma = np.sort(e)[len(e) // 2] / 1.1774  # median of a 2-D Gaussian error norm is 1.1774 sigma
         worst = int(np.argmax(e))
         consistent = converged and bool(e[worst] <= max(reject_px, 6.0 * sigma))
@@ -678,7 +679,7 @@ def _joint_from(o: _Obs, start, huber_px: float, reject_px: float, max_iter: int
             break
         rejected.append(o.pairs()[worst])
         o = sub
-        sc = stacked_cameras(o.cams, o.cam)
+        sc = o.sc
         R, t, ev, it2, converged = _solve(o, sc, R, t, huber_px, max_iter)
         it += it2
     return _finish(o, sc, R, t, ev, "joint", pixel_sigma, rejected=rejected, iterations=it), consistent

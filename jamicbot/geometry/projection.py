@@ -70,7 +70,7 @@ class StackedCameras:
     read-only, so that one stack can serve every caller (stacked_cameras)."""
 
     __slots__ = ("cams", "R", "t", "fx", "fy", "s", "cx", "cy", "k1", "k2", "k3", "p1", "p2", "k456",
-                 "f", "q", "q2", "k1x2", "k2x4", "k3x6", "C", "_maps", "_jd", "has_dist", "has_tangential",
+                 "f", "c", "q", "q2", "k1x2", "k2x4", "k3x6", "C", "_maps", "_jd", "has_dist", "has_tangential",
                  "has_rational", "has_skew")
 
     def __init__(self, cams: Sequence[CameraModel], index: np.ndarray):
@@ -85,6 +85,7 @@ class StackedCameras:
         self.k1, self.k2, self.p1, self.p2, self.k3 = F[:, 17], F[:, 18], F[:, 19], F[:, 20], F[:, 21]
         self.k456 = F[:, 22:25]
         self.f = F[:, 12:14]  # (fx, fy)
+        self.c = F[:, 15:17]  # (cx, cy)
         self.q = F[:, 20:18:-1]  # (p2, p1)
         self.q2 = 2.0 * self.q
         self.k1x2, self.k2x4, self.k3x6 = 2.0 * self.k1, 4.0 * self.k2, 6.0 * self.k3
