@@ -26,21 +26,42 @@ def _dist8(dist: np.ndarray) -> np.ndarray:
     return d
 
 
+def _radial(r2: np.ndarray, *c: float) -> np.ndarray:
+    """1 + c0 r2 + c1 r2^2 + c2 r2^3 by Horner's rule, the terms of trailing zero coefficients
+    left out (the same numbers, fewer array operations)."""
+    c = list(c)
+    while c and c[-1] == 0.0:
+        c.pop()
+    if not c:
+        return np.ones_like(r2)
+    acc = c.pop()
+    while c:
+        acc = c.pop() + r2 * acc
+    return 1.0 + r2 * acc
+
+
 def distort_normalized(xy: np.ndarray, dist: np.ndarray, jacobian: bool = False):
     """Apply distortion to normalised image points xy (N,2) -> (N,2).
 
     With jacobian=True also return d(xd)/d(xy) as (N,2,2).
     """
     x, y = xy[:, 0], xy[:, 1]
-    k1, k2, p1, p2, k3, k4, k5, k6 = _dist8(dist)
+    d = np.asarray(dist, dtype=float).tolist()
+    k1, k2, p1, p2, k3, k4, k5, k6 = d + [0.0] * (8 - len(d))
     r2 = x * x + y * y
-    num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
-    rad = num / den
-    xy2 = 2.0 * x * y
-    xd = x * rad + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
-    yd = y * rad + p1 * (r2 + 2.0 * y * y) + p2 * xy2
-    out = np.stack([xd, yd], axis=1)
+    num = _radial(r2, k1, k2, k3)
+    if k4 != 0.0 or k5 != 0.0 or k6 != 0.0:
+        den = _radial(r2, k4, k5, k6)
+        rad = num / den
+    else:
+        den, rad = 1.0, num
+    if p1 != 0.0 or p2 != 0.0:
+        # the tangential terms (2 p1 x y + p2 (r2 + 2 x^2), p1 (r2 + 2 y^2) + 2 p2 x y) are
+        # q r2 + 2 (q . xy) xy with q = (p2, p1)
+        q = np.array([p2, p1])
+        out = xy * (rad + xy @ (2.0 * q))[:, None] + q * r2[:, None]
+    else:
+        out = xy * rad[:, None]
     if not jacobian:
         return out
     dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
@@ -134,6 +155,7 @@ class CameraModel:
 
     image_size is (width, height) in pixels or None (then in_view only checks depth).
     rms_px is the calibration's reprojection RMS in pixels, if known.
+    center (3,): the camera centre in world coordinates (m), -R^T t.
     Immutable (arrays are read-only); use with_pose() for a moved copy.
     """
 
@@ -168,7 +190,9 @@ class CameraModel:
         d8 = _dist8(dist)
         # flat parameter row used by the vectorised projection: R(9) t(3) fx fy s cx cy dist(8)
         flat = np.concatenate([R.ravel(), t, [K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2]], d8])
-        for name, val in (("K", K), ("dist", dist), ("R", R), ("t", t), ("_dist8", d8), ("_flat", flat)):
+        # pixels = xy @ K[:2, :2].T + K[:2, 2]
+        for name, val in (("K", K), ("dist", dist), ("R", R), ("t", t), ("_dist8", d8), ("_flat", flat),
+                          ("_K2T", K[:2, :2].T.copy()), ("_c", K[:2, 2].copy()), ("center", -R.T @ t)):
             val.setflags(write=False)
             object.__setattr__(self, name, val)
         object.__setattr__(self, "image_size", size)
@@ -203,11 +227,6 @@ class CameraModel:
         return P
 
     # --- geometry ---------------------------------------------------------------------------
-    @property
-    def center(self) -> np.ndarray:
-        """Camera centre in world coordinates (m)."""
-        return -self.R.T @ self.t
-
     def to_camera(self, X: np.ndarray) -> np.ndarray:
         """World points (N,3) -> camera-frame points (N,3)."""
         return np.asarray(X, dtype=float).reshape(-1, 3) @ self.R.T + self.t
@@ -226,8 +245,7 @@ class CameraModel:
         return self._to_pixels(xy)
 
     def _to_pixels(self, xy: np.ndarray) -> np.ndarray:
-        K = self.K
-        return np.stack([K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]], axis=1)
+        return xy @ self._K2T + self._c
 
     def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels (N,2) -> distorted normalised coordinates (N,2) (inverse of K only)."""
