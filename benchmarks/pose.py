@@ -18,6 +18,11 @@ camera) and three marks on each of two parallel faces; refusals and wrong minima
 other than the one Levenberg-Marquardt reaches from the true pose), against the same solver
 without its P3P starts (the previous start order: linear system, stereo fit) in this process.
 
+Caching: the warm joint solve with the stacked cameras and their rigid maps shared per camera
+set and observed rows (geometry.projection.stacked_cameras), against the same solves building
+them for every call, rounds interleaved in this process; and CameraModel.project against
+cv2.projectPoints on the same camera and points.
+
     python benchmarks/pose.py [--trials 500] [--cold 1000]
 """
 
@@ -26,6 +31,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import cv2
 import numpy as np
 
 from jamicbot.geometry import Observation, Pose, PoseError, estimate_pose
@@ -33,6 +39,7 @@ from jamicbot.geometry.example import (example_arrangements, example_cameras, ex
                                        random_base_poses)
 from jamicbot.geometry import pose as pose_module
 from jamicbot.geometry.pose import METHODS, StackedCameras, _Eval, _Obs
+from jamicbot.geometry.projection import stacked_cameras
 from jamicbot.geometry.rotations import exp_so3, log_so3
 
 ROWS = ("joint", "joint+prior", "nonstereo", "stereo", "nonstereo-linear", "stereo-linear")
@@ -153,6 +160,67 @@ def cold_start(cams, n, seed):
     return out
 
 
+def warm_cases(cams, marks, vis, n, rng, sigma=0.3):
+    """n (observations, prior) as in run_level's joint+prior row."""
+    out = []
+    for _ in range(n):
+        R, t = exp_so3(rng.normal(size=3) * 0.15), rng.normal(size=3) * 0.01
+        obs = []
+        for c, ms in vis.items():
+            uv = cams[c].project(np.array([R @ marks[m] + t for m in ms])) + rng.normal(size=(len(ms), 2)) * sigma
+            obs += [Observation(c, m, u) for m, u in zip(ms, uv)]
+        d1, d2 = rng.normal(size=3), rng.normal(size=3)
+        prior = Pose(R=exp_so3(np.deg2rad(1.0) * d1 / np.linalg.norm(d1)) @ R, t=t + 0.002 * d2 / np.linalg.norm(d2),
+                     rms_px=0.0, cov=np.eye(6), method="previous frame", used=[], residuals=np.zeros((0, 2)))
+        out.append((obs, prior))
+    return out
+
+
+def caching(cams, marks, vis, n, seed, rounds=5):
+    """(cached ms, uncached ms, ratio): median warm joint solve with the stacks shared, and with
+    a stack (and its rigid map) built for every call, rounds interleaved."""
+    cases = warm_cases(cams, marks, vis, n, np.random.default_rng(seed))
+
+    def run():
+        wall = []
+        for obs, prior in cases:
+            t0 = time.perf_counter()
+            estimate_pose(cams, marks, obs, prior=prior)
+            wall.append(time.perf_counter() - t0)
+        return np.median(wall) * 1e3
+
+    cached, uncached = [], []
+    for _ in range(rounds):
+        cached.append(run())
+        pose_module.stacked_cameras = StackedCameras  # the uncached construction, same signature
+        try:
+            uncached.append(run())
+        finally:
+            pose_module.stacked_cameras = stacked_cameras
+    c, u = np.median(cached), np.median(uncached)
+    print(f"\ncaching: warm joint solve (0.3 px, prior 1 deg / 2 mm off), {n} poses x {rounds} interleaved rounds")
+    print(f"  stacks shared per camera set and rows: median {c:.3f} ms; built per call: {u:.3f} ms; ratio x{c / u:.2f}")
+    return c, u, c / u
+
+
+def projection(cams, n=6, reps=2000):
+    """CameraModel.project of n points against cv2.projectPoints (same camera and points), us."""
+    cam = cams["left"]
+    X = np.random.default_rng(0).normal(size=(n, 3)) * 0.03
+    rvec = cv2.Rodrigues(cam.R)[0]
+    ours, ocv = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        cam.project(X)
+        t1 = time.perf_counter()
+        cv2.projectPoints(X, rvec, cam.t, cam.K, cam.dist)
+        ocv.append(time.perf_counter() - t1)
+        ours.append(t1 - t0)
+    a, b = np.median(ours) * 1e6, np.median(ocv) * 1e6
+    print(f"  CameraModel.project, {n} points: median {a:.1f} us; cv2.projectPoints: {b:.1f} us; ratio x{a / b:.2f}")
+    return a, b
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=500)
@@ -173,6 +241,8 @@ def main() -> None:
     paper = run_level(cams, marks, {"left": ["L1", "L2", "L3"], "right": ["R1", "R2", "R3"]}, 0.3, args.trials,
                       rng, ("joint", "joint+prior", "nonstereo", "nonstereo-linear"))
     cold = cold_start(cams, args.cold, args.seed + 7)
+    cached_ms, uncached_ms, ratio = caching(cams, marks, vis, min(args.trials, 300), args.seed + 11)
+    projection(cams)
     jp, jr, jrot, _, _ = summary[(0.3, "joint")]
     lin_rot = summary[(0.3, "nonstereo-linear")][2]
     t_prior, c_prior = summary[(0.3, "joint+prior")][3:]
