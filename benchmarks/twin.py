@@ -33,6 +33,7 @@ def run(rig, seconds: float, render: bool) -> tuple[float, float]:
         clock.sleep_until(t)
         phase = 2 * np.pi * 0.5 * k / rate
         twin.set_joint_goals([0.8 * np.sin(phase), 0.5 * np.sin(1.3 * phase), 1.2 + 0.8 * np.cos(phase)])
+        twin.sync()  # goal writes step no physics: the frame's physics runs here
         if render:
             r0 = time.perf_counter()
             for c in cams:
