@@ -119,6 +119,21 @@ def test_missing_frame_is_black_and_flagged():
     assert lay.compose({"left": frames["left"]}).missing == frozenset({"right"})
 
 
+@pytest.mark.parametrize("key", ["full-mixed", "scaled-mixed"])
+def test_compose_is_black_wherever_no_frame_lands(key):
+    """Only missing regions are cleared in the layout's own buffer (the canvas outside every region
+    is never written); a caller's ``out`` is cleared whole."""
+    lay = LAYOUTS[key]
+    white = {n: np.full((h, w), 255, np.uint8) for n, (w, h) in MIXED.items()}
+    for out in (None, np.full((lay.size[1], lay.size[0]), 77, np.uint8)):
+        lay.compose(white, out=out)
+        img = lay.compose({"a": white["a"], "c": None, "d": white["d"]}, out=out).image
+        covered = np.zeros(img.shape, bool)
+        for n in ("a", "d"):
+            covered[lay.regions[n].slices] = True
+        assert img[covered].min() == 255 and img[~covered].max() == 0
+
+
 def test_compose_reuses_its_buffer_per_channel_count():
     lay = LAYOUTS["full-2"]
     grey = _frames({"left": (640, 480), "right": (640, 480)})

@@ -149,13 +149,17 @@ class QuadLayout:
             present[name] = f
         channels = 3 if any(f.ndim == 3 for f in present.values()) else 1
         shape = (self.size[1], self.size[0]) + ((3,) if channels == 3 else ())
-        if out is None:
+        missing = frozenset(n for n in self.names if n not in present)
+        if out is None:  # the layout's buffer: black outside the regions from its creation on
             out = self._buffers.get(channels)
             if out is None:
-                out = self._buffers[channels] = np.empty(shape, np.uint8)
+                out = self._buffers[channels] = np.zeros(shape, np.uint8)
+            for name in missing:
+                out[self.regions[name].slices] = 0
         elif out.shape != shape or out.dtype != np.uint8:
             raise ValueError(f"out must be a uint8 array of shape {shape}, got {out.dtype} {out.shape}")
-        out[...] = 0
+        else:
+            out[...] = 0
         for name, f in present.items():
             reg = self.regions[name]
             dst = out[reg.slices]
@@ -168,7 +172,6 @@ class QuadLayout:
                 cv2.cvtColor(f, cv2.COLOR_GRAY2BGR, dst=dst)
             else:
                 dst[...] = f
-        missing = frozenset(n for n in self.names if n not in present)
         return Canvas(out, self.regions, missing)
 
     def split(self, image: np.ndarray) -> dict[str, np.ndarray]:
