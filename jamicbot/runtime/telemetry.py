@@ -31,6 +31,9 @@ Design (what the loop pays and what can be lost):
   GIL from the caller at the caller's own GIL releases (every OpenCV call) nor forces a switch
   after the 5 ms interval; at most the one message in hand finishes. A pause ends by itself
   after ``max_s`` s, and ``close`` ends it.
+* ``inline=True`` (drops on the virtual clock, which never wait for a frame): no thread;
+  ``resume`` and ``close`` write the queue in the caller's thread, flushing by the same
+  ``flush_interval``; everything else above holds.
 * ``log`` hands the message dict over: do not mutate it afterwards. ``log_image`` copies the
   array (the caller may reuse its canvas buffer); a dropped image costs no copy.
 * Crash survival: every ``flush_interval`` seconds the writer ends the MCAP chunk in progress,
