@@ -86,8 +86,14 @@ def test_nominal_bench_captures_with_the_generalized_jacobian_law():
     assert s["outcome"] == "captured" and s["outcome_truth"] == "captured", s["transitions"]
 
 
-def test_full_bench_drop_from_the_command_line(tmp_path, capsys):
-    """`jamicbot bench --fast`: the whole window, stow at the end, summary and log written."""
+def test_full_bench_drop_from_the_command_line(tmp_path, capsys, monkeypatch):
+    """`jamicbot bench --fast`: the whole window, stow at the end, summary and log written (by the
+    loop's thread: on the virtual clock the log writer is inline, and so never falls behind)."""
+    from jamicbot.runtime.telemetry import TelemetryWriter
+
+    writers = []
+    start = TelemetryWriter.start
+    monkeypatch.setattr(TelemetryWriter, "start", lambda self: (writers.append(self), start(self))[1])
     summary = tmp_path / "s.json"
     rc = main(["bench", "--fast", "--summary", str(summary), "--log", str(tmp_path / "logs"), "--no-progress",
                "--preview", str(tmp_path / "p.png")])
@@ -104,4 +110,5 @@ def test_full_bench_drop_from_the_command_line(tmp_path, capsys):
     assert (tmp_path / "p.png").stat().st_size > 1000
     log = tmp_path / "logs"
     assert len(list(log.glob("jamicbot-bench-*.mcap"))) == 1 and s["log"].endswith(".mcap")
-    assert s["telemetry"]["images_dropped"] == 0 or s["telemetry"]["images_dropped"] < s["frames"] // 10
+    assert writers and all(w.inline and w._thread is None for w in writers)
+    assert s["telemetry"]["images_dropped"] == 0 and s["telemetry"]["images_written"] == s["frames"]
