@@ -11,6 +11,7 @@ the two modes' capture rates (twin truth) have overlapping 95 % Wilson intervals
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +93,26 @@ def test_measurement_rows_state_their_mode_and_only_the_flown_method(both):
         other = "joint" if r["method"] == "stereo" else "stereo"
         assert r[f"method_availability.{r['method']}"] is not None
         assert r[f"method_availability.{other}"] is None  # not solved in this drop: no figure
+
+
+def test_measurement_drops_write_only_the_logs_they_keep(both):
+    """A measurement-mode drop holds its log unencoded and writes it only when the drop failed:
+    the failed drops' logs are whole (every frame, the summary), the others never reach a file."""
+    from jamicbot.analysis.logread import read_log
+    from jamicbot.campaign.rows import failed
+
+    mea = both["measurement"]
+    kept = {p.stem: p for p in (mea.out / "logs").glob("*.mcap")}
+    assert sorted(kept) == sorted(f"draw{r['draw']:05d}-{r['method']}" for r in mea.rows if failed(r))
+    for r in mea.rows:
+        summary = json.loads((mea.out / "summaries" / f"draw{r['draw']:05d}-{r['method']}.json").read_text())
+        if failed(r):
+            log = read_log(kept[f"draw{r['draw']:05d}-{r['method']}"])
+            assert log.complete and log.summary["outcome"] == r["outcome"]
+            assert len(log["/timing"]) == summary["frames"]
+        else:
+            assert summary["log"] is None and summary["telemetry"]["messages_written"] == 0
+            assert summary["telemetry"]["messages_discarded"] > 10 * summary["frames"]
 
 
 # ----------------------------------------------------------------------------- the noise model
@@ -222,6 +243,8 @@ def test_a_measurement_drop_needs_the_twin():
     rig = load_rig(Path(__file__).resolve().parents[1] / "config" / "mock.yaml")
     with pytest.raises(UsageError, match="needs the physics twin"):
         run_drop(rig, RunOptions(fast=True, log=False, progress=False, marks=load_noise_model()))
+    with pytest.raises(ValueError, match="measurement mode"):  # a held log would keep every canvas in memory
+        run_drop(rig, RunOptions(fast=True, progress=False, keep_log=lambda summary: True))
 
 
 def test_noise_model_round_trips(tmp_path):

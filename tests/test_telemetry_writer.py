@@ -510,3 +510,29 @@ def test_inline_writer_after_a_write_failure(tmp_path: Path) -> None:
     log = read_log(w.path)
     frames = [m.data["frame"] for m in log["/timing"]]
     assert not log.complete and frames == list(range(len(frames))) and frames
+
+
+def test_deferred_writer_encodes_only_a_log_it_keeps(tmp_path: Path) -> None:
+    """``defer=True``: nothing is encoded before the end; ``close`` writes the whole log,
+    ``discard`` removes the file without encoding; images are refused."""
+    with pytest.raises(ValueError, match="needs inline"):
+        TelemetryWriter(tmp_path, "d", rig_text=RIG_TEXT, calibration_text=None, defer=True)
+    logs = []
+    for keep in (True, False):
+        w = TelemetryWriter(tmp_path / str(keep), "d", rig_text=RIG_TEXT, calibration_text=None, inline=True,
+                            defer=True).start()
+        with pytest.raises(ValueError, match="no images"):
+            w.log_image(0.0, np.zeros((8, 8), np.uint8))
+        for i in range(50):
+            w.log("/timing", i / 60, {"frame": i, "latency": 0.004, "deadline_miss": False})
+            w.resume()
+        assert w.stats.messages_written == 0 and len(w._queue) == 50
+        if keep:
+            logs.append(w.close({"outcome": "lost"}))
+        else:
+            w.discard()
+            assert not w.path.exists() and w.stats.messages_discarded == 50 and w.error is None
+    log = read_log(logs[0])
+    assert log.complete and [m.data["frame"] for m in log["/timing"]] == list(range(50))
+    with pytest.raises(ValueError, match="deferred"):
+        TelemetryWriter(tmp_path, "t", rig_text=RIG_TEXT, calibration_text=None).discard()

@@ -7,7 +7,8 @@ and returned as bytes only when it is kept (failed drops, or every drop with ``k
 the whole run summary always comes back. Only the drop's own pose method is solved (each method
 flies its own drop of the draw, so the recorded methods would only cost time): the summary's
 ``method_availability`` states that method's and leaves the others empty. In measurement mode
-(``noise_model`` given) no frame is rendered: the marks come from ``jamicbot.sim.marks``.
+(``noise_model`` given) no frame is rendered: the marks come from ``jamicbot.sim.marks``, and
+the log is held unencoded and written only when the drop failed (or ``keep_logs``).
 """
 
 from __future__ import annotations
@@ -65,10 +66,15 @@ def run_task(task: DropTask) -> DropResult:
                 from ..sim.mark_noise import NoiseModel
 
                 marks = NoiseModel.from_dict(task.noise_model)
+            def row_of(summary: dict) -> dict:
+                return summary_row(summary, task.draw, task.method, task.render_seed, task.values, task.methods)
+
+            # measurement mode: a log only a failed drop keeps is encoded only when the drop failed
+            keep = None if marks is None or task.keep_logs else (lambda summary: failed(row_of(summary)))
             # each method flies its own drop of the draw: the other methods are not solved
             summary = run_drop(rig, RunOptions(fast=True, log=True, progress=False, record_methods=False,
-                                               marks=marks)).summary
-            row = summary_row(summary, task.draw, task.method, task.render_seed, task.values, task.methods)
+                                               marks=marks, keep_log=keep)).summary
+            row = row_of(summary)
             row["wall_s"] = round(time.perf_counter() - t0, 3)
             log = None
             path = summary.get("log")

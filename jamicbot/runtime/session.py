@@ -42,6 +42,9 @@ class RunOptions:
     record_methods: bool = True  # False: solve only the configured pose method (and joint at the start)
     marks: object | None = None  # a sim.mark_noise.NoiseModel: measurement mode (bench only), no rendering
     observe: Callable | None = None  # bench studies: observe(twin, cams) -> on_frame(t, measurement)
+    # measurement mode on the virtual clock: the log is held unencoded and written only when
+    # keep_log(summary) says so at the end, else removed (a killed run leaves only its header)
+    keep_log: Callable[[dict], bool] | None = None
 
 
 def _telemetry(rig, opts: RunOptions, cams, truth: bool) -> LoopTelemetry:
@@ -61,7 +64,7 @@ def _telemetry(rig, opts: RunOptions, cams, truth: bool) -> LoopTelemetry:
                      for t in (f"/pose/{m}", f"/pose/{m}/quality")),
         # on the virtual clock the loop never waits: a writer thread would only take turns at the
         # GIL with it (a measurement-mode drop took twice as long), so the loop writes each cycle
-        inline=opts.fast)
+        inline=opts.fast, defer=opts.keep_log is not None)
     try:
         writer.start()
     except TelemetryError as e:
@@ -71,12 +74,14 @@ def _telemetry(rig, opts: RunOptions, cams, truth: bool) -> LoopTelemetry:
     # measurement mode has no pixels: its canvases (black) are not logged
     return LoopTelemetry(writer, 0 if opts.marks is not None else cfg.image_every, rig.tracking.template,
                          control_method=rig.pose.method,
-                         scene_every=max(int(round(rig.rate_hz)), 1), scene=True)
+                         scene_every=max(int(round(rig.rate_hz)), 1), scene=True, keep=opts.keep_log)
 
 
 def run_drop(rig, opts: RunOptions | None = None) -> RunRecord:
     """Run one drop on the rig's devices and return its record (``record.summary``)."""
     opts = opts or RunOptions()
+    if opts.keep_log is not None and not (opts.fast and opts.marks is not None):
+        raise ValueError("keep_log holds the log in memory: measurement mode (marks) on the virtual clock (fast) only")
     if opts.live is not None and not (rig.telemetry.enabled and opts.log):
         raise UsageError(f"{rig.source}: --live sends what the log gets, but the log is off "
                          "(telemetry.enabled false or --no-log); turn the log on or drop --live")

@@ -175,6 +175,9 @@ class TelemetryWriter:
     faulty files with it). ``inline=True`` starts no thread: the caller's ``resume`` (and
     ``close``) write what is queued, in the caller's thread, for a caller that never waits (a
     drop on the virtual clock), where a writer thread could only take turns at the GIL with it.
+    ``defer=True`` (inline only, no images) holds the messages unencoded until ``close``, which
+    writes them, or ``discard``, which removes the file: a log that will most likely be thrown
+    away (a campaign's successful drop) costs no encoding, and a killed run leaves only the header.
     """
 
     def __init__(
@@ -192,7 +195,10 @@ class TelemetryWriter:
         encoder: schemas.MessageEncoder | None = None,
         topics: tuple[str, ...] = (),
         inline: bool = False,
+        defer: bool = False,
     ) -> None:
+        if defer and not inline:
+            raise ValueError("defer=True needs inline=True (no writer thread)")
         if not flush_interval > 0:
             raise ValueError(f"flush_interval must be positive, got {flush_interval}")
         if queue_size < 1:
@@ -231,6 +237,7 @@ class TelemetryWriter:
         self._closed = False
         self._started = False
         self.inline = bool(inline)
+        self.defer = bool(defer)
         self._next_flush = 0.0  # inline: time.monotonic() of the next flush
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
@@ -329,6 +336,8 @@ class TelemetryWriter:
         Never blocks: returns False when the image was dropped because the writer is behind.
         The array is copied; JPEG encoding happens in the writer thread.
         """
+        if self.defer:
+            raise ValueError("a deferred log holds no images (their bytes would stay in memory until close)")
         if image.dtype != np.uint8 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3))):
             raise ValueError(f"log_image needs a uint8 HxW or HxWx3 image, got {image.dtype} {image.shape}")
         if self._closing:
@@ -369,7 +378,7 @@ class TelemetryWriter:
         """The caller's critical section is over: the writer goes on with the queue (inline: the
         queue is written now, in the caller's thread)."""
         if self.inline:
-            if self._started and not self._closing:
+            if self._started and not self._closing and not self.defer:
                 self._drain()
             return
         self._resumed.set()
@@ -398,6 +407,30 @@ class TelemetryWriter:
         if self._error is not None:
             raise TelemetryError(f"{self.path}: writing the log failed: {self._error}") from self._error
         return self.path
+
+    def discard(self) -> None:
+        """A deferred log that is not kept: drop the queued messages unencoded (counted in
+        ``stats.messages_discarded``) and remove the file."""
+        if not self.defer:
+            raise ValueError("discard() is for a deferred log (defer=True); close() finishes the others")
+        if self._closed:
+            return
+        if not self._started:
+            self.start()
+        self._closing = True
+        self._discarded += len(self._queue)
+        self._queue.clear()
+        assert self._mcap is not None and self._file is not None
+        try:
+            for ch in self._channels.values():
+                ch.close()
+            self._mcap.close()
+        except Exception as e:  # the file goes anyway
+            log_.debug("telemetry: closing a discarded log: %s", e)
+        finally:
+            self._file.close()
+            self._closed = True
+            self.path.unlink(missing_ok=True)
 
     @property
     def stats(self) -> TelemetryStats:

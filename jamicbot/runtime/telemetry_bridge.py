@@ -9,6 +9,7 @@ happens in the writer thread).
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,12 +25,17 @@ class LoopTelemetry:
     """Messages of the drop loop; ``writer`` None logs nothing (telemetry disabled).
 
     ``control_method`` is the pose method whose pose places the ``base`` frame; the scene's
-    fixed parts are resent every ``scene_every`` frames (and on the first).
+    fixed parts are resent every ``scene_every`` frames (and on the first). ``keep(summary)``,
+    for a deferred writer, decides at the end whether the log is written or discarded.
     """
 
     def __init__(self, writer: TelemetryWriter | None, image_every: int = 1, template: int = 16,
-                 control_method: str = "joint", scene_every: int = 60, scene: bool = False) -> None:
+                 control_method: str = "joint", scene_every: int = 60, scene: bool = False,
+                 keep: Callable[[dict], bool] | None = None) -> None:
+        if keep is not None and (writer is None or not writer.defer):
+            raise ValueError("keep(summary) decides a deferred log's fate: give a TelemetryWriter(defer=True)")
         self.writer = writer
+        self.keep = keep
         self.image_every = image_every
         self.template = template
         self.control_method = control_method
@@ -111,6 +117,11 @@ class LoopTelemetry:
     def close(self, record) -> None:
         """Finish the log with the run summary; the summary gets the log's path and drop counts."""
         if self.writer is None:
+            return
+        if self.keep is not None and not self.keep(record.summary):
+            self.writer.discard()
+            record.summary["log"] = None  # not kept: its messages were never encoded
+            record.summary["telemetry"] = self.writer.stats.as_dict()
             return
         record.summary["log"] = str(self.writer.path)
         record.log_path = str(self.writer.path)
