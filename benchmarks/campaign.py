@@ -5,8 +5,8 @@ against one drop of each mode run directly in this process.
     python benchmarks/campaign.py --spec config/campaigns/aluminium.yaml --draws 100 --modes measurement
 
 The baselines are the campaign's first drop of ``--method`` (joint: a full-length drop) run
-directly here with ``run_drop`` in each mode (the same rig and options as a campaign drop:
-logged, only its own pose method solved; the faster of two runs), with their per-frame stage
+directly here with ``run_task`` in each mode (a pool worker's drop: logged, in measurement mode
+written only when it failed, only its own pose method solved; the faster of two runs), with their per-frame stage
 times and process CPU time. The pool's figures include starting its
 worker processes (and, with ``--spec``, the bench calibration of every draw's camera mounting
 when it is not cached yet), so the ratio against ``workers`` times the in-process rate shows
@@ -16,30 +16,33 @@ what the pool and the campaign bookkeeping cost. The measurement/image ratio is 
 from __future__ import annotations
 
 import argparse
+import copy
 import tempfile
 import time
 from pathlib import Path
 
 from jamicbot.campaign import load_spec, run_campaign, spec_from_flags
+from jamicbot.campaign.drop import run_task
 from jamicbot.campaign.runner import plan
-from jamicbot.rig import validate_rig
-from jamicbot.runtime.session import RunOptions, run_drop
 from jamicbot.sim.mark_noise import load_noise_model
 
 
-def in_process(rig, mode: str) -> tuple[float, float, dict]:
-    """(wall s, process CPU s, summary) of the faster of two drops (CPU: every thread of this
-    process, the log writer's included; on a loaded machine it is steadier than the wall time)."""
-    marks = load_noise_model() if mode == "measurement" else None
+def in_process(task, mode: str) -> tuple[float, float, dict]:
+    """(wall s, process CPU s, summary) of the faster of two runs of the campaign drop ``task``
+    (``run_task``, as a pool worker runs it: in measurement mode the log is written only when the
+    drop failed) in ``mode``; CPU: every thread of this process (steadier than the wall time on a
+    loaded machine)."""
+    task = copy.copy(task)
+    task.noise_model = load_noise_model().to_dict() if mode == "measurement" else None
     times = []
-    with tempfile.TemporaryDirectory() as logs:
-        for _ in range(2):  # the second run is warm (imports done), as in a pool worker after its first drop
-            t0, c0 = time.perf_counter(), time.process_time()
-            summary = run_drop(rig, RunOptions(fast=True, log=True, log_dir=Path(logs), progress=False,
-                                               record_methods=False, marks=marks)).summary
-            times.append((time.perf_counter() - t0, time.process_time() - c0))
+    for _ in range(2):  # the second run is warm (imports done), as in a pool worker after its first drop
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = run_task(task)
+        times.append((time.perf_counter() - t0, time.process_time() - c0))
+        if result.error:
+            raise SystemExit(f"the baseline drop raised: {result.error}")
     wall, cpu = min(times)
-    return wall, cpu, summary
+    return wall, cpu, result.summary
 
 
 def main() -> None:
@@ -62,11 +65,10 @@ def main() -> None:
     spec.mode = "image"
     _, tasks = plan(spec)
     task = next((t for t in tasks if t.method == args.method), tasks[0]) if args.method else tasks[0]
-    rig = validate_rig(task.rig, Path(str(spec.scenario) + ".yaml"))
 
     base, cpu = {}, {}
     for mode in modes:
-        one, cpu[mode], summary = in_process(rig, mode)
+        one, cpu[mode], summary = in_process(task, mode)
         base[mode] = 60.0 / one
         st = summary["stage_ms"]
         print(f"baseline {mode}: one drop run directly in this process ({spec.scenario}, {task.method}, "
