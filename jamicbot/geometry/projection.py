@@ -2,7 +2,9 @@
 
 Each observation row i belongs to a camera; the per-row camera data (R, t, K entries,
 distortion) are gathered once so that one numpy pass projects every observation of every
-camera. Used by triangulation, pose estimation and their covariance.
+camera. Used by triangulation, pose estimation and their covariance. stacked_cameras keeps
+one read-only stack per camera list and row index (the cameras of a run never change, nor do
+the observed rows from most frames to the next), so a per-frame solve only fills in its pixels.
 """
 
 from __future__ import annotations
