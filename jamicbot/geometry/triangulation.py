@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from jamicbot.geometry.camera import CameraModel
-from jamicbot.geometry.projection import StackedCameras
+from jamicbot.geometry.projection import stacked_cameras
 
 #: A point whose 3x3 normal matrix has a condition number above this (near-parallel rays)
 #: is reported as undetermined (NaN).
@@ -94,7 +94,7 @@ def _linear(cams, ideal: np.ndarray, seen: np.ndarray, paper_scale: bool) -> np.
 def _refine(cams, uv: np.ndarray, seen: np.ndarray, X0: np.ndarray, iterations: int) -> np.ndarray:
     """Gauss-Newton per point on the reprojection error over the cameras that see it."""
     m, N, _ = uv.shape
-    sc = StackedCameras(cams, np.repeat(np.arange(m), N))  # row j * N + n
+    sc = stacked_cameras(cams, np.repeat(np.arange(m), N))  # row j * N + n
     obs = np.where(seen[:, :, None], uv, 0.0).reshape(-1, 2)
     w = seen.reshape(-1).astype(float)
     X = X0.copy()
