@@ -105,7 +105,6 @@ class TwinModel:
     model: mujoco.MjModel
     base_body: int
     link_bodies: tuple[int, ...]
-    robot_bodies: tuple[int, ...]  # base and links, in tree order
     hinge_qpos: np.ndarray  # qpos addresses of the arm joints
     hinge_dof: np.ndarray  # qvel addresses of the arm joints
     tip_site: int
@@ -125,7 +124,6 @@ def build_model(rig: Rig) -> TwinModel:
         model=m,
         base_body=base,
         link_bodies=links,
-        robot_bodies=(base, *links),
         hinge_qpos=np.array([m.jnt_qposadr[j] for j in jids]),
         hinge_dof=np.array([m.jnt_dofadr[j] for j in jids]),
         tip_site=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip"),
