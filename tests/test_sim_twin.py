@@ -110,17 +110,36 @@ def test_release_truth_is_the_twin_state_at_opening():
     tr = twin.truth(twin.release_time)
     assert not tr.held
     np.testing.assert_allclose(twin.release_truth["robot"]["linear_momentum"], tr.linear_momentum, atol=1e-12)
-    # independent check against MuJoCo's own subtree momentum
-    d = twin._scratch
-    mujoco.mj_comVel(twin.model, d)
-    mujoco.mj_subtreeVel(twin.model, d)
+    # independent check (the twin takes MuJoCo's subtree momenta): the sum over the robot's bodies
+    # of m v and I w + (x - c) x m v, each body's com velocities from its own Jacobian
+    m, d = twin.model, twin._scratch
     b = twin.tm.base_body
-    M = twin.model.body_subtreemass[b]
-    np.testing.assert_allclose(M * d.subtree_linvel[b], tr.linear_momentum, atol=1e-12)
-    np.testing.assert_allclose(d.subtree_angmom[b], tr.angular_momentum, atol=1e-12)
+    bodies = [i for i in range(m.nbody) if i == b or _descends(m, i, b)]
+    masses = m.body_mass[bodies]
+    c = (masses[:, None] * d.xipos[bodies]).sum(axis=0) / masses.sum()
+    lin, ang = np.zeros(3), np.zeros(3)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for i in bodies:
+        mujoco.mj_jacBodyCom(m, d, jp, jr, i)
+        v, w = jp @ d.qvel, jr @ d.qvel
+        Ri = d.ximat[i].reshape(3, 3)
+        lin += m.body_mass[i] * v
+        ang += Ri @ (m.body_inertia[i] * (Ri.T @ w)) + np.cross(d.xipos[i] - c, m.body_mass[i] * v)
+    assert min(np.linalg.norm(lin), np.linalg.norm(ang)) > 1e-6  # the release gave the robot momenta (atol 1e-12)
+    np.testing.assert_allclose(tr.com, c, atol=1e-12)
+    np.testing.assert_allclose(tr.linear_momentum, lin, atol=1e-12)
+    np.testing.assert_allclose(tr.angular_momentum, ang, atol=1e-12)
     # the base body's own momentum: its mass times its com velocity
     np.testing.assert_allclose(tr.base_linear_momentum, rig.base.mass *
                                (tr.base_v + np.cross(tr.base_w, tr.base_R @ np.asarray(rig.base.com))), atol=1e-12)
+
+
+def _descends(m, i: int, root: int) -> bool:
+    while i > 0:
+        i = m.body_parentid[i]
+        if i == root:
+            return True
+    return False
 
 
 def test_momentum_is_conserved_in_the_drop_window_while_the_arm_moves():
