@@ -24,6 +24,7 @@ import numpy as np
 
 from ..geometry import CameraModel, Observation, Pose, PoseError, estimate_pose, triangulate
 from ..geometry.pose import POSE_METHODS, SUMMARY_METHODS
+from ..geometry.projection import StackedCameras, stacked_cameras
 from ..vision import QuadLayout, Track, WindowTracker, associate, detect_dots
 
 MAX_VIEW_ANGLE = np.radians(75.0)  # a mark counts as visible up to this angle off its face normal
@@ -68,6 +69,7 @@ class MarkBook:
     positions: np.ndarray
     normals: np.ndarray
     meant: dict[str, tuple[int, ...]]
+    _rows: dict = field(default_factory=dict, repr=False, compare=False)  # rows(): one entry, for the last cameras
 
     @classmethod
     def from_marks(cls, marks) -> "MarkBook":
@@ -83,6 +85,21 @@ class MarkBook:
     def as_dict(self) -> dict[str, np.ndarray]:
         return {n: self.positions[i] for i, n in enumerate(self.names)}
 
+    def rows(self, cams: Mapping[str, CameraModel]) -> "MarkRows":
+        """The book's (camera, mark) rows for ``cams``, made once per camera set."""
+        models = [cams[c] for c in self.meant]
+        cached = self._rows.get("rows")
+        if cached is not None and all(a is b for a, b in zip(cached.stack.cams, models)):
+            return cached
+        cam = np.array([k for k, idx in enumerate(self.meant.values()) for _ in idx], dtype=int)
+        mark = np.array([i for idx in self.meant.values() for i in idx], dtype=int)
+        rows = MarkRows(tuple((c, self.names[i]) for c, idx in self.meant.items() for i in idx), mark,
+                        np.array([models[k].center for k in cam]).reshape(-1, 3),
+                        np.array([models[k].image_size for k in cam], float).reshape(-1, 2),
+                        stacked_cameras(models, cam))
+        self._rows["rows"] = rows
+        return rows
+
     def n_cameras(self, name: str) -> int:
         i = self.names.index(name)
         return sum(i in idx for idx in self.meant.values())
@@ -91,35 +108,32 @@ class MarkBook:
 def expected_marks(cams: Mapping[str, CameraModel], book: MarkBook, R: np.ndarray, t: np.ndarray,
                    margin_px: float = 0.0, max_angle: float = MAX_VIEW_ANGLE) -> dict[tuple[str, str], np.ndarray]:
     """{(camera, mark): uv} of the meant marks that face their camera and project into its image
-    (``margin_px`` inside the border) for the body pose X = R @ a + t."""
-    X = book.positions @ R.T + t
-    nrm = book.normals @ R.T
-    cos_max = np.cos(max_angle)
-    names = book.names
-    out: dict[tuple[str, str], np.ndarray] = {}
-    for cam_name, idx in book.meant.items():
-        cam = cams[cam_name]
-        idx = np.asarray(idx)
-        Xi = X[idx]
-        to_cam = cam.center - Xi
-        dist = np.linalg.norm(to_cam, axis=1)
-        facing = np.einsum("ij,ij->i", nrm[idx], to_cam) > cos_max * dist
-        if not facing.any():
-            continue
-        sel = idx[facing]
-        Xs = Xi[facing]
-        in_front = Xs @ cam.R[2] + cam.t[2] > 1e-3  # camera depth
-        if not in_front.all():
-            sel, Xs = sel[in_front], Xs[in_front]
-            if not len(sel):
-                continue
-        uv = cam.project(Xs)
-        w, h = cam.image_size
-        umax, vmax = w - 1 - margin_px, h - 1 - margin_px
-        for i, p, (u, v) in zip(sel.tolist(), uv, uv.tolist()):
-            if margin_px <= u <= umax and margin_px <= v <= vmax:
-                out[(cam_name, names[i])] = p
-    return out
+    (``margin_px`` inside the border) for the body pose X = R @ a + t; every (camera, mark) row
+    of the book in one projection (``StackedCameras``)."""
+    rows = book.rows(cams)
+    X = book.positions[rows.mark] @ R.T + t
+    to_cam = rows.centre - X
+    facing = np.einsum("ij,ij->i", book.normals[rows.mark] @ R.T, to_cam) > np.cos(max_angle) * np.sqrt(
+        np.einsum("ij,ij->i", to_cam, to_cam))
+    with np.errstate(divide="ignore", invalid="ignore"):  # rows behind a camera are left out below
+        uv, z = rows.stack.project(X)
+    lo = margin_px
+    hi = rows.size - 1 - margin_px
+    ok = facing & (z > 1e-3) & (uv >= lo).all(axis=1) & (uv <= hi).all(axis=1)
+    return {rows.key[i]: uv[i] for i in np.flatnonzero(ok).tolist()}
+
+
+@dataclass(frozen=True)
+class MarkRows:
+    """A mark book's (camera, mark) rows, in the book's camera order then mark order: ``key``
+    (camera, mark name), ``mark`` index into the book, ``centre`` (M, 3) of the row's camera
+    (world, m), ``size`` (M, 2) its image (w, h) px, ``stack`` its cameras stacked per row."""
+
+    key: tuple[tuple[str, str], ...]
+    mark: np.ndarray
+    centre: np.ndarray
+    size: np.ndarray
+    stack: StackedCameras
 
 
 def method_subset(method: str, book: MarkBook, observations: list[Observation]) -> list[Observation]:
