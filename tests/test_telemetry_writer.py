@@ -6,6 +6,7 @@ import json
 import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -456,6 +457,9 @@ def test_inline_writer_writes_in_the_callers_thread(tmp_path: Path, monkeypatch:
     flushes = []
     fsync = telemetry.os.fsync
     monkeypatch.setattr(telemetry.os, "fsync", lambda fd: (flushes.append(fd), fsync(fd)))
+    now = [100.0]  # the writer's monotonic clock, moved by the test only
+    monkeypatch.setattr(telemetry, "time", SimpleNamespace(monotonic=lambda: now[0], time_ns=time.time_ns,
+                                                           sleep=time.sleep))
     img = np.full((48, 128), 90, np.uint8)
     w = TelemetryWriter(tmp_path, "inline", rig_text=RIG_TEXT, calibration_text=None, flush_interval=0.05,
                         inline=True).start()
@@ -466,7 +470,10 @@ def test_inline_writer_writes_in_the_callers_thread(tmp_path: Path, monkeypatch:
     w.resume()
     assert w.stats.messages_written == 14 and not w._queue and w.stats.images_written == 1
     assert len(flushes) == 1  # the header's only: no flush is due yet
-    time.sleep(0.06)
+    now[0] += 0.049
+    w.resume()
+    assert len(flushes) == 1
+    now[0] += 0.002
     _one_of_each(w, 1 / 60, img)
     w.resume()
     assert len(flushes) == 2  # due: written and fsynced
