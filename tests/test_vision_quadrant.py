@@ -191,3 +191,48 @@ def test_bad_input_is_rejected_with_clear_errors():
         lay.to_canvas("middle", (1, 1))
     with pytest.raises(ValueError, match="canvas is 1280x480"):
         lay.split(np.zeros((480, 640), np.uint8))
+
+
+@pytest.mark.parametrize("key", sorted(LAYOUTS))
+@pytest.mark.parametrize("colour", [(), ("b", "right")])
+def test_lazy_canvas_gives_the_composed_pixels_and_views_of_the_frames(key, colour):
+    """Any rectangle of a LazyCanvas holds the composed canvas's pixels: inside one camera's
+    full-resolution region a view of that frame when it has the canvas's channels (nothing
+    composed yet); across a seam, in the black padding, in a missing frame's region, of a grey
+    frame on a colour canvas or in a scaled layout, the composed canvas's."""
+    lay = LAYOUTS[key]
+    frames = _frames({n: r.camera_size for n, r in lay.regions.items()}, colour=colour)
+    frames[lay.names[-1]] = None
+    stale = lay.compose(_frames({n: r.camera_size for n, r in lay.regions.items()}, colour=colour))
+    before = stale.image.copy()
+    lazy = lay.lazy(frames)
+    inside = {n: (r.y + 3, r.y + 40, r.x + 5, r.x + 60) for n, r in lay.regions.items() if frames[n] is not None}
+    got = {rect: np.array(lazy[rect[0]:rect[1], rect[2]:rect[3]]) for rect in inside.values()}
+    if lay.mode == "full":  # views of the frames with the canvas's channels, and nothing composed yet
+        like = {n: rect for n, rect in inside.items() if frames[n].ndim == lazy.ndim}
+        assert like and all(np.shares_memory(lazy[y0:y1, x0:x1], frames[n]) for n, (y0, y1, x0, x1) in like.items())
+        if len(like) == len(inside):
+            np.testing.assert_array_equal(stale.image, before)
+    w, h = lay.size
+    rng = np.random.default_rng(1)
+    for _ in range(300):  # anywhere: across seams, in the padding, in a missing frame's region
+        y0, y1 = np.sort(rng.integers(0, h + 1, 2))
+        x0, x1 = np.sort(rng.integers(0, w + 1, 2))
+        if y0 < y1 and x0 < x1:
+            got[(y0, y1, x0, x1)] = np.array(lazy[y0:y1, x0:x1])
+    canvas = lay.compose(frames)
+    assert lazy.shape == canvas.image.shape and lazy.ndim == canvas.image.ndim and lazy.dtype == canvas.image.dtype
+    for (y0, y1, x0, x1), part in got.items():
+        np.testing.assert_array_equal(part, canvas.image[y0:y1, x0:x1])
+    np.testing.assert_array_equal(lazy.canvas().image, canvas.image)
+    assert lazy.canvas() is lazy.canvas() and lazy.canvas().missing == canvas.missing
+
+
+def test_lazy_canvas_checks_frames_as_compose_does():
+    lay = LAYOUTS["full-2"]
+    with pytest.raises(ValueError, match="expects 640x480"):
+        lay.lazy({"left": np.zeros((480, 641), np.uint8)})
+    with pytest.raises(ValueError, match="unknown cameras"):
+        lay.lazy({"middle": np.zeros((480, 640), np.uint8)})
+    with pytest.raises(ValueError, match="uint8"):
+        lay.lazy({"left": np.zeros((480, 640), np.float32)})

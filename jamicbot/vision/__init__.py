@@ -6,13 +6,14 @@ right (column), v down (row), in pixels, with pixel centres at integer coordinat
 
 from jamicbot.vision.detect import Association, Dot, associate, detect_dots
 from jamicbot.vision.overlay import draw_overlay
-from jamicbot.vision.quadrant import Canvas, QuadLayout, Region
+from jamicbot.vision.quadrant import Canvas, LazyCanvas, QuadLayout, Region
 from jamicbot.vision.tracker import Track, WindowTracker, search_centre
 
 __all__ = [
     "Association",
     "Canvas",
     "Dot",
+    "LazyCanvas",
     "QuadLayout",
     "Region",
     "Track",

@@ -75,6 +75,48 @@ class Canvas:
     missing: frozenset[str]
 
 
+class LazyCanvas:
+    """The canvas of one set of frames, composed only when something needs it whole.
+
+    ``canvas[rows, cols]`` (two slices, step 1) of a rectangle inside one present camera's
+    region at full resolution is a view of that camera's frame: no copy, and the pixels the
+    composed canvas holds there. Any other index, and ``canvas()``, compose the canvas once
+    (``QuadLayout.compose``, into the layout's reusable buffer). ``shape``, ``ndim`` and
+    ``dtype`` are the composed canvas's. The loop hands this to the window tracker, whose
+    searches read small rectangles, and composes the canvas for the log after the command.
+    """
+
+    def __init__(self, layout: "QuadLayout", present: dict[str, np.ndarray]) -> None:
+        self.layout = layout
+        self._present = present
+        channels = 3 if any(f.ndim == 3 for f in present.values()) else 1
+        self.shape: tuple[int, ...] = (layout.size[1], layout.size[0]) + ((3,) if channels == 3 else ())
+        self.ndim = len(self.shape)
+        self.dtype = np.dtype(np.uint8)
+        self._views = []  # (y0, y1, x0, x1, frame) of the regions a rectangle can be a view of
+        for name, f in present.items():
+            reg = layout.regions[name]
+            if reg.camera_size == (reg.width, reg.height) and f.ndim == self.ndim:
+                self._views.append((reg.y, reg.y + reg.height, reg.x, reg.x + reg.width, f))
+        self._canvas: Canvas | None = None
+
+    def canvas(self) -> Canvas:
+        """The composed canvas (made on the first call)."""
+        if self._canvas is None:
+            self._canvas = self.layout._compose(self._present, None)
+        return self._canvas
+
+    def __getitem__(self, index):
+        if type(index) is tuple and len(index) == 2 and type(index[0]) is slice and type(index[1]) is slice:
+            rows, cols = index
+            y0, y1, x0, x1 = rows.start, rows.stop, cols.start, cols.stop
+            if rows.step is None and cols.step is None and None not in (y0, y1, x0, x1) and y0 < y1 and x0 < x1:
+                for ry0, ry1, rx0, rx1, f in self._views:
+                    if ry0 <= y0 and y1 <= ry1 and rx0 <= x0 and x1 <= rx1:
+                        return f[y0 - ry0:y1 - ry0, x0 - rx0:x1 - rx0]
+        return self.canvas().image[index]
+
+
 class QuadLayout:
     """Places the frames of up to four cameras on one canvas.
 
@@ -128,6 +170,16 @@ class QuadLayout:
         array to write into (must have the canvas shape and channels); otherwise the layout's
         reusable buffer is used.
         """
+        return self._compose(self.check_frames(frames), out)
+
+    def lazy(self, frames: Mapping[str, np.ndarray | None]) -> "LazyCanvas":
+        """The canvas of ``frames`` (checked as ``compose`` checks them), composed only when
+        something needs more than a rectangle of one camera's unscaled region (``LazyCanvas``)."""
+        return LazyCanvas(self, self.check_frames(frames))
+
+    def check_frames(self, frames: Mapping[str, np.ndarray | None]) -> dict[str, np.ndarray]:
+        """The present frames of ``frames``, each a uint8 (h, w) or (h, w, 3) array of its
+        camera's size; ValueError naming the camera otherwise."""
         unknown = set(frames) - set(self.regions)
         if unknown:
             raise ValueError(f"frames for unknown cameras: {sorted(unknown)}; layout has {list(self.names)}")
@@ -147,6 +199,9 @@ class QuadLayout:
             if f.shape[:2] != (ch, cw):
                 raise ValueError(f"camera {name!r}: frame is {f.shape[1]}x{f.shape[0]}, layout expects {cw}x{ch}")
             present[name] = f
+        return present
+
+    def _compose(self, present: dict[str, np.ndarray], out: np.ndarray | None) -> Canvas:
         channels = 3 if any(f.ndim == 3 for f in present.values()) else 1
         shape = (self.size[1], self.size[0]) + ((3,) if channels == 3 else ())
         missing = frozenset(n for n in self.names if n not in present)
