@@ -249,3 +249,44 @@ def test_inner_first_search_gives_the_same_positions_as_the_full_search():
         assert not a.lost and not b.lost
         np.testing.assert_allclose(a.uv, b.uv, atol=1e-4)
         assert a.score == pytest.approx(b.score, abs=1e-4)
+
+
+@pytest.mark.parametrize("mode", ["correlation", "centroid"])
+def test_tracking_on_a_lazy_canvas_is_tracking_on_the_composed_canvas(mode):
+    """Two cameras side by side, marks drifting across the seam between them, up to the canvas
+    border and out of it: the tracks and templates from the frames' LazyCanvas equal, bit for
+    bit, those from the composed canvas (the searches and template refreshes read the same pixels)."""
+    from jamicbot.vision import QuadLayout
+
+    lay = QuadLayout({"a": (W, H), "b": (W, H)})
+    rens = {"a": FrameRenderer(W, H, noise=2.0, seed=11), "b": FrameRenderer(W, H, noise=2.0, seed=12)}
+    n = 80
+    k = np.arange(n)[:, None]
+    paths = {  # camera pixels of each mark, per frame
+        ("a", "seam"): np.column_stack([np.full(n, W - 14.0), np.full(n, 100.0)]) + k * (0.31, 0.17),
+        ("b", "seam"): np.column_stack([np.full(n, 12.0), np.full(n, 140.0)]) - k * (0.23, -0.11),
+        ("b", "edge"): np.column_stack([np.full(n, W - 30.0), np.full(n, 60.0)]) + k * (0.45, 0.05),
+        ("a", "mid"): np.column_stack([np.full(n, 150.0), np.full(n, 12.0)]) + k * (0.13, -0.21),
+    }
+
+    def frames(i):
+        return {c: rens[c].render([_mark(mode, paths[(cc, m)][i]) for (cc, m) in paths if cc == c]) for c in rens}
+
+    trackers = {"lazy": WindowTracker(mode=mode, refresh_every=3), "canvas": WindowTracker(mode=mode, refresh_every=3)}
+    f0 = lay.compose(frames(0)).image.copy()
+    for trk in trackers.values():
+        for (c, m), p in paths.items():
+            trk.add(f"{c}/{m}", f0, tuple(lay.to_canvas(c, p[0])))
+    lost = set()
+    for i in range(1, n):
+        f = frames(i)
+        a = trackers["lazy"].update(lay.lazy(f))
+        b = trackers["canvas"].update(lay.compose(f).image)
+        assert a == b, i
+        lost |= {name for name, tr in a.items() if tr.lost}
+    assert "b/edge" in lost  # the mark left the canvas
+    for name in trackers["lazy"].names:
+        wa, wb = trackers["lazy"]._windows[name], trackers["canvas"]._windows[name]
+        assert np.array_equal(wa.template, wb.template)
+    if mode == "correlation":  # templates were refreshed from the lazy canvas too
+        assert any(not np.array_equal(w.template, w.anchor) for w in trackers["lazy"]._windows.values())

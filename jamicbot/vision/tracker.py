@@ -49,6 +49,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .quadrant import LazyCanvas
+
 _ANCHOR_RADIUS = 2  # pixels searched around the tracked position when checking the anchor
 _ANCHOR_AGREEMENT = 0.5  # pixels: max distance between anchor and tracked positions for a refresh
 
@@ -262,9 +264,12 @@ class WindowTracker:
     ) -> dict[str, Track]:
         """Search every window in ``image``; returns {name: Track} for every window.
 
-        predictions: optional {name: (u, v)} predicted centres (pixels) from the caller.
+        image: a frame, or a ``LazyCanvas`` (each search then reads its rectangle straight
+        from a camera's frame, with the composed canvas's pixels). predictions: optional
+        {name: (u, v)} predicted centres (pixels) from the caller.
         """
-        image = _check_image(image)
+        if not isinstance(image, LazyCanvas):
+            image = _check_image(image)
         predictions = predictions or {}
         unknown = predictions.keys() - self._windows.keys()
         if unknown:
@@ -314,8 +319,18 @@ class WindowTracker:
 
     # -- matchers -----------------------------------------------------------------------
 
-    def _resample(self, image: np.ndarray, uv: tuple[float, float]) -> np.ndarray:
-        patch = cv2.getRectSubPix(image, (self.template, self.template), uv, patchType=cv2.CV_32F)
+    def _resample(self, image, uv: tuple[float, float]) -> np.ndarray:
+        T = self.template
+        if isinstance(image, LazyCanvas):
+            # the pixels getRectSubPix reads, a pixel to spare each side, clipped to the canvas:
+            # the centre moved by whole pixels in float32 (OpenCV's type) is exact, so the
+            # template is the one resampled from the whole canvas, bit for bit
+            cu, cv = np.float32(uv[0]), np.float32(uv[1])
+            x0 = max(int(np.floor(cu - np.float32(self._half))) - 1, 0)
+            y0 = max(int(np.floor(cv - np.float32(self._half))) - 1, 0)
+            h, w = image.shape[:2]
+            image, uv = image[y0:min(y0 + T + 3, h), x0:min(x0 + T + 3, w)], (float(cu - x0), float(cv - y0))
+        patch = cv2.getRectSubPix(image, (T, T), uv, patchType=cv2.CV_32F)
         return _as_grey_f32(patch)
 
     def _region(self, image: np.ndarray, centre: tuple[float, float], radius: int):
