@@ -12,10 +12,12 @@ loop's critical path is then timed on the same frames, one frame at a time:
   there is not a halted core waking up but the caches emptied meanwhile by other work on the
   machine.
 
-Pieces: the canvas (``QuadLayout.compose`` of both frames), the expected marks of the
-predicted pose, the window tracker's update (12 windows), the configured pose solve (joint,
-from the prior) and the whole measure stage (all of these but the canvas). The ratio to the
-back-to-back figure is how much slower the same work runs cold.
+Pieces: the canvas (``QuadLayout.compose`` of both frames: every frame's work, after the
+command since the tracker reads the frames through a ``LazyCanvas``), the expected marks of
+the predicted pose, the window tracker's update (12 windows, on the composed canvas), the
+configured pose solve (joint, from the prior) and the whole measure stage as the loop runs it
+(on the frames' ``LazyCanvas``). The ratio to the back-to-back figure is how much slower the
+same work runs cold.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def main() -> int:
         p.tracker = p.marks.tracker = copy.deepcopy(frames[i]["tracker"])
 
     def measure(i):
-        p.measure(canvases[i], frames[i]["images"], frames[i]["predicted"], frames[i]["prior"])
+        p.measure(layout.lazy(frames[i]["images"]), frames[i]["images"], frames[i]["predicted"], frames[i]["prior"])
 
     pieces = {
         "canvas (compose)": (None, lambda i: layout.compose(frames[i]["images"])),

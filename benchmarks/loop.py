@@ -129,10 +129,10 @@ def main() -> int:
         wall, cpu = time.perf_counter() - w0, time.process_time() - cpu0
         s = rec.summary
         st = {k: np.asarray(v) for k, v in rec.stages.items()}
-        naive = st["measure"] + st["record"] + st["control"] + st["write"] + st["canvas"]
+        naive = st["measure"] + st["record"] + st["control"] + st["write"] + st["frames"]
         lat = np.asarray(rec.latency)
         cpu_st = {k: np.asarray(v) for k, v in rec.stage_cpu.items()}
-        lat_cpu = cpu_st["canvas"] + cpu_st["measure"] + cpu_st["control"] + cpu_st["write"]
+        lat_cpu = cpu_st["frames"] + cpu_st["measure"] + cpu_st["control"] + cpu_st["write"]
         print(f"\n{name}: outcome {s['outcome']}, safe_end {s['safe_end']} ({s['safe_end_problem'] or 'ok'}), {s['frames']} frames in {wall:.2f} s wall "
               f"(process CPU {cpu:.2f} s = {cpu / wall:.0%} of one core)")
         if full:

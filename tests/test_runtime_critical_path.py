@@ -57,7 +57,7 @@ def test_the_writer_is_paused_from_the_frames_to_the_command_of_every_cycle():
     assert len(cycles) == rec.frames and cycles.count("C") > 0.9 * rec.frames
     assert "pause" not in kinds[last:]  # the writer is left running
     assert {m for k, m in journal if k == "pause"} == {loop.deadline}  # a pause runs out by the deadline
-    for stage in ("canvas", "measure", "control", "write", "record"):
+    for stage in ("frames", "measure", "control", "write", "record"):
         cpu, wall = rec.stage_cpu[stage], rec.stages[stage]
         assert len(cpu) == len(wall) == rec.frames and min(cpu) >= 0.0
 

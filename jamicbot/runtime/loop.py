@@ -1,9 +1,11 @@
 """The drop loop: frames in, base pose and joint commands out, every frame, until the drop ends.
 
 One cycle: read the newest frame of every camera (pairing them and recording their time
-skew), compose the quadrant canvas, track the windows predicted from the predicted base pose,
-estimate the pose by the configured method (and the recorded ones), poll the triggers, run the
-drop sequence, compute and write the joint commands, and hand telemetry to the writer. The
+skew), track the windows predicted from the predicted base pose on the quadrant canvas (each
+search reads its rectangle straight from a frame, ``LazyCanvas``: the canvas is composed
+after the command), estimate the pose by the configured method (and the recorded ones), poll
+the triggers, run the drop sequence, compute and write the joint commands, and hand telemetry
+to the writer. The
 cycle is paced by the cameras: a slow cycle reads the newest frame next time, so misses never
 pile up. Latency is measured on the wall clock (``time.perf_counter``) from the moment the
 frames are in hand to the moment the command is written, in fast runs too; the record also
@@ -476,12 +478,12 @@ class DropLoop:
         self.tel.pause(self.deadline)  # the log's writer thread keeps off the GIL until the command is out
         skew = (max(f.t for f in got) - min(f.t for f in got)) if len(got) > 1 else None
         images = {n: (f.image if f is not None else None) for n, f in frames.items()}
-        canvas = self.layout.compose(images)
-        w_canvas, c_canvas = time.perf_counter(), time.thread_time()
+        frames_canvas = self.layout.lazy(images)
+        w_frames, c_frames = time.perf_counter(), time.thread_time()
         predicted = self.predictor.predict(t)
         if predicted is not None and self._prior is not None:
             self._prior = Pose(predicted[0], predicted[1], self._prior.rms_px, self._prior.cov, "predicted", [], np.zeros((0, 2)))
-        m = self.perception.measure(canvas.image, images, predicted, self._prior)
+        m = self.perception.measure(frames_canvas, images, predicted, self._prior)
         pose = m.poses.get(self.perception.method)
         if pose is not None:
             self._prior = pose
@@ -520,8 +522,9 @@ class DropLoop:
             self.faults.telemetry = self.tel.error
             self._event("fault", f"log writing failed ({self.tel.error}); the run goes on, the log keeps "
                                  "what was written before")
-        # off the critical path, after the command is out: the next prediction's velocity, the
-        # recorded methods, new windows
+        # off the critical path, after the command is out: the canvas, the next prediction's
+        # velocity, the recorded methods, new windows
+        canvas = frames_canvas.canvas()
         if pose is not None:
             self.predictor.update(t, pose.R, pose.t)
         self.perception.record_poses(m, self._prior)
@@ -532,7 +535,7 @@ class DropLoop:
 
         latency = w_write - w_avail
         miss = latency > self.deadline
-        stages = {"wait": w_avail - w0, "canvas": w_canvas - w_avail, "measure": w_measure - w_canvas,
+        stages = {"wait": w_avail - w0, "frames": w_frames - w_avail, "measure": w_measure - w_frames,
                   "control": w_control - w_measure, "write": w_write - w_control, "record": w_record - w_write}
         tip_err = float(np.linalg.norm(tip - m.target)) if tip is not None and m.target is not None else None
         self.record.frame(t - self.record.t0, m, latency, miss, skew, tip_err, truth, self.seq.state)
@@ -540,7 +543,7 @@ class DropLoop:
             self.opt.on_frame(t, m)
         self.tel.frame(t - self.record.t0, canvas.image, m, q, q_meas, self.rig.joint_names,
                        stages, latency, miss, skew, truth, self.record.frames)
-        self.record.stage_times(stages, {"wait": c_avail - c0, "canvas": c_canvas - c_avail, "measure": c_measure - c_canvas,
+        self.record.stage_times(stages, {"wait": c_avail - c0, "frames": c_frames - c_avail, "measure": c_measure - c_frames,
                                          "control": c_control - c_measure, "write": c_write - c_control,
                                          "record": c_record - c_write})
         self.progress.update(self.seq, t, m, self.perception.method, tip_err, self.record.deadline_misses)

@@ -25,7 +25,7 @@ import numpy as np
 from ..geometry import CameraModel, Observation, Pose, PoseError, estimate_pose, triangulate
 from ..geometry.pose import POSE_METHODS, SUMMARY_METHODS
 from ..geometry.projection import StackedCameras, stacked_cameras
-from ..vision import QuadLayout, Track, WindowTracker, associate, detect_dots
+from ..vision import LazyCanvas, QuadLayout, Track, WindowTracker, associate, detect_dots
 
 MAX_VIEW_ANGLE = np.radians(75.0)  # a mark counts as visible up to this angle off its face normal
 ADD_EVERY = 6  # frames between attempts to start windows on marks that came into view
@@ -316,9 +316,10 @@ class Perception:
         for method in self.record:
             self._solve(m, method, self._last.get(method, prior))
 
-    def measure(self, canvas: np.ndarray, frames: Mapping[str, np.ndarray | None],
+    def measure(self, canvas: np.ndarray | LazyCanvas, frames: Mapping[str, np.ndarray | None],
                 predicted: tuple[np.ndarray, np.ndarray] | None, prior: Pose | None) -> FrameMeasurement:
-        """Track every window on ``canvas``, then solve the configured pose method.
+        """Track every window on ``canvas`` (an array, or the frames' ``LazyCanvas``), then solve
+        the configured pose method.
 
         predicted: the base pose (R, t) expected now (for the search windows); prior: a Pose to
         start the joint method from.
