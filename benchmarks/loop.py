@@ -5,7 +5,9 @@
 For each real-time drop (wall clock, the twin rendering both cameras at 60 Hz): end-to-end
 latency (frames in hand -> command written) p50 / p99 / max, deadline misses, per-stage times
 and each stage's share of the wall time ("wait" is the camera read: the twin's physics and
-rendering, and the sleep until the next frame; and the twin's truth for the record), the loop thread's CPU time on the critical
+rendering, and the sleep until the next frame; and the twin's truth for the record; "frames"
+checks the frames and hands them to the tracker as a ``LazyCanvas``; "record", after the
+command, composes the canvas among other things), the loop thread's CPU time on the critical
 path and in each stage (``time.thread_time``: on a machine shared with other jobs it moves
 less than the wall clock), and the CPU time the log's writer thread used while the loop was on
 its critical path. The baseline, from the same frames, is the naive order that solves every
