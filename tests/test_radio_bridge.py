@@ -111,12 +111,15 @@ def test_failsafe_when_the_host_stops_and_it_is_reported(devices, emu, caplog):
     act.enable()
     act.write([0.5, 0.0, 0.0])
     assert until(lambda: emu.outputs[0] == round(1500 + 636.62 * 0.5))
+    # the host's view of the bridge lags by a status message: out of failsafe there first (the
+    # bridge starts in it, before its first channel frame), or the failsafe below is no change
+    assert until(lambda: act.failsafe_active is False)
     caplog.set_level(logging.WARNING, logger="jamicbot.devices.bridge")
     act.link.channels = None  # the host stops commanding (heartbeats go on)
     assert until(lambda: act.failsafe_active is True)
     # (a resend that had read the channels just before they were dropped may still end one failsafe)
     assert until(lambda: emu.failsafe and emu.outputs[:3] == [1500, 1500, 1500])
-    assert any("FAILSAFE" in r.message for r in caplog.records)
+    assert until(lambda: any("FAILSAFE" in r.message for r in caplog.records))
     act.write([0.1, 0.0, 0.0])
     assert until(lambda: act.failsafe_active is False)
     assert "ok" in act.describe()
