@@ -181,12 +181,13 @@ def test_bad_input_is_rejected_with_clear_errors():
     with pytest.raises(ValueError, match="even"):
         QuadLayout({"a": (10, 10)}, mode="scaled", output_size=(641, 480))
     lay = LAYOUTS["full-2"]
-    with pytest.raises(ValueError, match="expects 640x480"):
-        lay.compose({"left": np.zeros((480, 641), np.uint8)})
-    with pytest.raises(ValueError, match="unknown cameras"):
-        lay.compose({"middle": np.zeros((480, 640), np.uint8)})
-    with pytest.raises(ValueError, match="uint8"):
-        lay.compose({"left": np.zeros((480, 640), np.float32)})
+    for take in (lay.compose, lay.lazy):  # the lazy canvas checks its frames as compose does
+        with pytest.raises(ValueError, match="expects 640x480"):
+            take({"left": np.zeros((480, 641), np.uint8)})
+        with pytest.raises(ValueError, match="unknown cameras"):
+            take({"middle": np.zeros((480, 640), np.uint8)})
+        with pytest.raises(ValueError, match="uint8"):
+            take({"left": np.zeros((480, 640), np.float32)})
     with pytest.raises(ValueError, match="unknown camera"):
         lay.to_canvas("middle", (1, 1))
     with pytest.raises(ValueError, match="canvas is 1280x480"):
@@ -227,12 +228,3 @@ def test_lazy_canvas_gives_the_composed_pixels_and_views_of_the_frames(key, colo
     np.testing.assert_array_equal(lazy.canvas().image, canvas.image)
     assert lazy.canvas() is lazy.canvas() and lazy.canvas().missing == canvas.missing
 
-
-def test_lazy_canvas_checks_frames_as_compose_does():
-    lay = LAYOUTS["full-2"]
-    with pytest.raises(ValueError, match="expects 640x480"):
-        lay.lazy({"left": np.zeros((480, 641), np.uint8)})
-    with pytest.raises(ValueError, match="unknown cameras"):
-        lay.lazy({"middle": np.zeros((480, 640), np.uint8)})
-    with pytest.raises(ValueError, match="uint8"):
-        lay.lazy({"left": np.zeros((480, 640), np.float32)})
