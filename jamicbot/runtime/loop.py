@@ -5,15 +5,14 @@ skew), track the windows predicted from the predicted base pose on the quadrant 
 search reads its rectangle straight from a frame, ``LazyCanvas``: the canvas is composed
 after the command), estimate the pose by the configured method (and the recorded ones), poll
 the triggers, run the drop sequence, compute and write the joint commands, and hand telemetry
-to the writer. The
-cycle is paced by the cameras: a slow cycle reads the newest frame next time, so misses never
-pile up. Latency is measured on the wall clock (``time.perf_counter``) from the moment the
-frames are in hand to the moment the command is written, in fast runs too; the record also
-keeps the loop thread's CPU time per stage (``time.thread_time``). On that critical path the
-log's writer thread is paused (it would take the GIL at every OpenCV call), and what does not
-gate the command (the recorded pose methods, new windows, the predictor's velocity, the log
-messages, the run record) runs after the write; the bench's truth is taken before, right after
-the read.
+to the writer. The cycle is paced by the cameras: a slow cycle reads the newest frame next
+time, so misses never pile up. Latency is measured on the wall clock (``time.perf_counter``)
+from the moment the frames are in hand to the moment the command is written, in fast runs
+too; the record also keeps the loop thread's CPU time per stage (``time.thread_time``). On
+that critical path the log's writer thread is paused (it would take the GIL at every OpenCV
+call), and what does not gate the command (the canvas, the recorded pose methods, new
+windows, the predictor's velocity, the log messages, the run record) runs after the write;
+the bench's truth is taken before, right after the read.
 
 Device faults never end the loop by themselves, whatever a backend raises (a ``DeviceError``,
 or any other exception, which counts as a device fault too): a camera that times out leaves
