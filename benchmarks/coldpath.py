@@ -15,9 +15,10 @@ loop's critical path is then timed on the same frames, one frame at a time:
 Pieces: the canvas (``QuadLayout.compose`` of both frames: every frame's work, after the
 command since the tracker reads the frames through a ``LazyCanvas``), the expected marks of
 the predicted pose, the window tracker's update (12 windows, on the composed canvas), the
-configured pose solve (joint, from the prior) and the whole measure stage as the loop runs it
-(on the frames' ``LazyCanvas``). The ratio to the back-to-back figure is how much slower the
-same work runs cold.
+configured pose solve (joint, from the prior), the whole measure stage as the loop runs it
+(on the frames' ``LazyCanvas``), and one call of each LAPACK routine the solve makes on a 6x6
+normal matrix (``dgesv`` per step, ``dsyevd`` for the conditioning check and the covariance).
+The ratio to the back-to-back figure is how much slower the same work runs cold.
 """
 
 from __future__ import annotations
@@ -28,13 +29,13 @@ import logging
 import time
 
 import numpy as np
+from scipy.linalg import lapack
 
 from jamicbot.geometry import estimate_pose
 from jamicbot.rig import load_rig
 from jamicbot.runtime import perception
 from jamicbot.runtime.session import RunOptions, run_drop
 from jamicbot.sim.scenarios import scenario_path
-from jamicbot.vision import QuadLayout
 
 
 def _capture(n: int, skip: int = 60):
@@ -76,8 +77,10 @@ def main() -> int:
     logging.disable(logging.WARNING)
     gaps = [float(g) for g in a.gaps.split(",")]
     p, layout, frames = _capture(a.frames)
-    layout: QuadLayout
     canvases = [layout.compose(f["images"]).image.copy() for f in frames]
+
+    J = np.random.default_rng(0).normal(size=(24, 6))  # a normal matrix J^T J of 12 observations
+    normal, rhs = J.T @ J, np.ones(6)
 
     def use_tracker(i):
         p.tracker = p.marks.tracker = copy.deepcopy(frames[i]["tracker"])
@@ -95,6 +98,8 @@ def main() -> int:
             p.cams, p.base_marks, frames[i]["observations"], p.method, prior=frames[i]["prior"],
             pixel_sigma=p.pixel_sigma)),
         "measure stage": (use_tracker, measure),
+        "LAPACK dgesv 6x6": (None, lambda i: lapack.dgesv(normal, rhs)),
+        "LAPACK dsyevd 6x6": (None, lambda i: lapack.dsyevd(normal)),
     }
     print(f"critical-path pieces, warm and after a gap: {len(frames)} frames of a fast bench drop, "
           f"pose method {p.method}, {len(frames[0]['tracker'].names)} windows")

@@ -227,4 +227,3 @@ def test_lazy_canvas_gives_the_composed_pixels_and_views_of_the_frames(key, colo
         np.testing.assert_array_equal(part, canvas.image[y0:y1, x0:x1])
     np.testing.assert_array_equal(lazy.canvas().image, canvas.image)
     assert lazy.canvas() is lazy.canvas() and lazy.canvas().missing == canvas.missing
-
